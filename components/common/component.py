@@ -153,6 +153,7 @@ class Component(abc.ABC):
     def advance(self, t: float, h: float, u: Sequence[float]) -> None:
         """Move the state from ``t`` to ``t + h`` with inputs held at ``u``."""
 
-    def default_inputs(self) -> list[float]:
-        """Input start values (0 unless ``INPUT_START`` says otherwise)."""
-        return [float(self.INPUT_START.get(n, 0.0)) for n in self.INPUTS]
+    @classmethod
+    def default_inputs(cls, params) -> list[float]:
+        """Input start values for ``params`` (0 unless ``INPUT_START`` says otherwise)."""
+        return [float(cls.INPUT_START.get(n, 0.0)) for n in cls.INPUTS]

@@ -133,9 +133,10 @@ class QuadrotorModel(Component):
         self.dyn = Dynamics(self.p)
         self.state = [float(v) for v in self.p.x0]
 
-    def default_inputs(self) -> list[float]:
-        """Hover-free defaults: zero thrust and disturbances, Table 1 mass."""
-        return [0.0] * 10 + [self.p.m]
+    @classmethod
+    def default_inputs(cls, params) -> list[float]:
+        """Defaults when unconnected: zero thrust and disturbances, the nominal mass."""
+        return [0.0] * 10 + [params.m]
 
     def evaluate(self, t: float, u: Sequence[float]) -> list[float]:
         return list(self.state)

@@ -1,0 +1,292 @@
+"""Command line: ``uavcosim build | run | validate``.
+
+Exit status: 0 the command did its job (a run that ends in a vehicle crash is a result,
+reported in the summary); 1 an FMU failed during a run, or validation found problems;
+2 a user error (bad file, unknown name, bad number), printed as one line.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+from .errors import UavCosimError
+
+DEFAULT_CONTROLLER = "pid"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, status 2, no usage dump
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _param(text: str) -> tuple[str, str, object]:
+    if "=" not in text or "." not in text.split("=", 1)[0]:
+        raise argparse.ArgumentTypeError(f"expected INSTANCE.NAME=VALUE, got {text!r}")
+    key, raw = text.split("=", 1)
+    inst, name = key.split(".", 1)
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return inst, name, value
+
+
+class Progress:
+    """A one-line progress bar on stderr (plain lines every 10 % when not a terminal)."""
+
+    def __init__(self, label: str, stop_time: float, t0: float, h: float):
+        self.label, self.stop, self.t0, self.h = label, stop_time, t0, h
+        self.tty = sys.stderr.isatty()
+        self.start = time.perf_counter()
+        self.last_decile = -1
+
+    def __call__(self, k: int, n: int) -> None:
+        frac = k / max(n, 1)
+        t = self.t0 + k * self.h
+        el = time.perf_counter() - self.start
+        if self.tty:
+            width = 30
+            fill = int(width * frac)
+            sys.stderr.write(f"\r{self.label} [{'#' * fill}{'.' * (width - fill)}] "
+                             f"{100 * frac:5.1f}%  t={t:7.2f}/{self.stop:g} s  {el:6.1f} s")
+            if k >= n:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+        else:
+            dec = int(10 * frac)
+            if dec > self.last_decile:
+                self.last_decile = dec
+                sys.stderr.write(f"{self.label}: {100 * frac:3.0f}%  t={t:.2f}/{self.stop:g} s"
+                                 f"  ({el:.1f} s)\n")
+                sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            sys.stderr.write("\n")
+
+
+def _note(msg: str) -> None:
+    sys.stderr.write(msg + "\n")
+    sys.stderr.flush()
+
+
+# -- commands -------------------------------------------------------------------------
+def cmd_build(args) -> int:
+    from .build import available_models, build_fmu
+
+    models = args.models or available_models()
+    for m in models:
+        t = time.perf_counter()
+        path = build_fmu(m, args.out)
+        print(f"built {path}  (validated: 0 problems, {time.perf_counter() - t:.1f} s)")
+    return 0
+
+
+def resolve_controller(name: str, fmu_dir: Path) -> tuple[Path, str | None]:
+    """``pid|qanftc|sosmc`` -> (FMU path, model to build) or a user FMU path."""
+    from .build import available_models
+    from .scenario import CONTROLLERS
+
+    key = name.lower()
+    if key in CONTROLLERS:
+        model = CONTROLLERS[key]
+        if model not in available_models():
+            raise UavCosimError(f"--controller {name}: the {model} controller is not part of "
+                                "this version yet")
+        return fmu_dir / f"{model}.fmu", model
+    path = Path(name)
+    if path.suffix.lower() != ".fmu":
+        raise UavCosimError(f"--controller: unknown controller {name!r}; use one of "
+                            f"{', '.join(CONTROLLERS)} or the path of an .fmu file")
+    if not path.exists():
+        raise UavCosimError(f"--controller: FMU file not found: {path}")
+    return path, None
+
+
+def cmd_run(args) -> int:
+    from .build import ensure_fmus
+    from .contract import contract_diff
+    from .master import simulate
+    from .results import new_run_dir, write_summary
+    from .scenario import (INJECTOR_MODEL, PLANT_MODEL, REFERENCE_MODEL, get_scenario,
+                           standard_system)
+    from .system import load_system
+
+    fmu_dir = Path(args.fmu_dir)
+    overrides = {}
+    if args.step is not None:
+        overrides["step"] = args.step
+    if args.stop_time is not None:
+        overrides["stop_time"] = args.stop_time
+    if args.algorithm is not None:
+        overrides["algorithm"] = args.algorithm
+    if args.system:
+        if args.controller or args.scenario:
+            raise UavCosimError("--system describes the whole system: do not combine it with "
+                                "--controller or --scenario")
+        system = load_system(args.system, overrides)
+        label = system.name
+    else:
+        scenario = get_scenario(args.scenario or "paper")
+        ctrl_path, ctrl_model = resolve_controller(args.controller or DEFAULT_CONTROLLER,
+                                                   fmu_dir)
+        models = [REFERENCE_MODEL, INJECTOR_MODEL, PLANT_MODEL] + (
+            [ctrl_model] if ctrl_model else [])
+        ensure_fmus(models, fmu_dir, progress=_note)
+        if ctrl_model is None:
+            diff = contract_diff(ctrl_path, "controller")
+            if diff:
+                raise UavCosimError(f"--controller {ctrl_path}: the FMU does not honour the "
+                                    f"controller port contract: " + "; ".join(diff))
+        system = standard_system(ctrl_path, fmu_dir, scenario,
+                                 step=overrides.get("step", 0.001),
+                                 stop_time=overrides.get("stop_time"),
+                                 algorithm=overrides.get("algorithm", "gauss-seidel"))
+        label = f"{scenario.name}-{ctrl_path.stem}"
+    for inst, name, value in args.param or []:
+        if inst not in system.instances:
+            raise UavCosimError(f"--param {inst}.{name}: unknown instance {inst!r}; known: "
+                                f"{', '.join(system.instances)}")
+        system.instances[inst].parameters[name] = value
+    out_dir = Path(args.out) if args.out else new_run_dir("results", label)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _note(f"running {system.name}: {system.algorithm}, h = {system.step:g} s, "
+          f"0-{system.stop_time:g} s -> {out_dir}")
+    bar = Progress("simulating", system.stop_time, system.start_time, system.step)
+    result = simulate(system, csv_path=out_dir / "timeseries.csv", progress=bar,
+                      record_every=args.record_every)
+    summary = write_summary(result, system, out_dir, plots=not args.no_plots)
+    _print_summary(summary, out_dir)
+    return 1 if result.outcome.status == "error" else 0
+
+
+def _print_summary(summary: dict, out_dir: Path) -> None:
+    o = summary["outcome"]
+    line = f"outcome: {o['status']}"
+    if o["status"] != "completed":
+        line += f" at t = {o['time']:.3f} s: {o['reason']}"
+    print(line)
+    print(f"wall time: {summary['wall_time_s']:.1f} s for {summary['steps']} steps "
+          f"({summary['us_per_macro_step']:.0f} us per macro step)")
+    m = summary.get("metrics", {})
+    eos = m.get("end_of_segment") if isinstance(m, dict) else None
+    if isinstance(eos, list) and eos:
+        worst = {ax: max((s.get(ax) or 0.0) for s in eos) for ax in ("x", "y", "z", "psi")}
+        print("worst end-of-segment |error|: " + ", ".join(
+            f"{ax} {v:.3f} {'rad' if ax == 'psi' else 'm'}" for ax, v in worst.items()))
+    tr = m.get("tracking", {}).get("overall") if isinstance(m, dict) else None
+    if isinstance(tr, dict):
+        print("RMSE: " + ", ".join(f"{ax} {tr[ax]['rmse']:.3f}" for ax in ("x", "y", "z", "psi")
+                                   if isinstance(tr.get(ax), dict) and tr[ax].get('rmse')
+                                   is not None))
+    print(f"results: {out_dir}")
+
+
+def cmd_validate(args) -> int:
+    from fmpy import read_model_description
+
+    from .build import DEFAULT_FMU_DIR, available_models, ensure_fmus, validate_fmu_file
+    from .contract import ROLE_OF_MODEL, contract_diff
+
+    paths = [Path(p) for p in args.fmus]
+    if not paths:
+        paths = list(ensure_fmus(available_models(), DEFAULT_FMU_DIR, progress=_note).values())
+    bad = 0
+    for p in paths:
+        if not p.exists():
+            raise UavCosimError(f"validate: FMU file not found: {p}")
+        problems = validate_fmu_file(p)
+        try:
+            model = read_model_description(str(p), validate=False).modelName
+        except Exception as e:
+            raise UavCosimError(f"validate: cannot read {p}: {e}") from None
+        role = ROLE_OF_MODEL.get(model, "controller")
+        diff = contract_diff(p, role)
+        ok = not problems and not diff
+        bad += not ok
+        print(f"{p}: model {model}, role {role}: "
+              f"{'OK' if ok else 'PROBLEMS'} (fmpy: {len(problems)} problem(s), "
+              f"contract: {len(diff)} difference(s))")
+        for line in problems:
+            print(f"  fmpy: {line}")
+        for line in diff:
+            print(f"  contract: {line}")
+    return 1 if bad else 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .build import DEFAULT_FMU_DIR
+    from .scenario import BUILTIN_SCENARIOS
+
+    p = _Parser(prog="uavcosim", description="Fault-tolerant quadrotor control as an FMI 2.0 "
+                "co-simulation (QANFTC / SOSMC / PID).")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    b = sub.add_parser("build", help="build and validate the FMUs")
+    b.add_argument("--out", default=str(DEFAULT_FMU_DIR), help="output folder [build/fmus]")
+    b.add_argument("models", nargs="*", help="FMU models to build (default: all)")
+    b.set_defaults(func=cmd_build)
+
+    r = sub.add_parser("run", help="run a closed-loop co-simulation")
+    r.add_argument("--controller", help="pid | qanftc | sosmc | PATH.fmu "
+                   f"[{DEFAULT_CONTROLLER}]")
+    r.add_argument("--scenario", help=f"{' | '.join(BUILTIN_SCENARIOS)} | FILE [paper]")
+    r.add_argument("--system", help="a system file (TOML/JSON) instead of controller+scenario")
+    r.add_argument("--step", type=_positive_float, help="communication step [s] [0.001]")
+    r.add_argument("--stop-time", type=_positive_float, help="stop time [s] [70]")
+    r.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"),
+                   help="master algorithm [gauss-seidel]")
+    r.add_argument("--out", help="results folder [a new folder under results/]")
+    r.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
+    r.add_argument("--param", action="append", type=_param, metavar="INSTANCE.NAME=VALUE",
+                   help="set an FMU parameter (repeatable)")
+    r.add_argument("--record-every", type=_positive_int, default=1,
+                   help="record one row every N steps [1]")
+    r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    r.set_defaults(func=cmd_run)
+
+    v = sub.add_parser("validate", help="fmpy validation and port-contract check of FMUs")
+    v.add_argument("fmus", nargs="*", help="FMU files (default: every project FMU, built)")
+    v.set_defaults(func=cmd_validate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except UavCosimError as e:
+        sys.stderr.write(f"uavcosim {args.command}: error: {e}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("uavcosim: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

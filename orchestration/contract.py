@@ -1,0 +1,71 @@
+"""Port contracts: what each role's FMU must expose, and a readable diff against it."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from components.controller_fmu.contract import (CONTRACT_UNITS, CONTROLLER_INPUTS,
+                                                 CONTROLLER_OUTPUTS, DIAG_PREFIX)
+from components.fault_fmu.injector import FaultInjector
+from components.plant_fmu.quadrotor import QuadrotorModel
+from components.reference_fmu.schedule import ReferenceSchedule
+
+
+@dataclass(frozen=True)
+class Port:
+    name: str
+    causality: str
+    unit: str
+    type: str = "Real"
+    variability: str = "continuous"
+
+
+def _ports(inputs, outputs, units) -> dict[str, Port]:
+    d = {n: Port(n, "input", units.get(n, "")) for n in inputs}
+    d.update({n: Port(n, "output", units.get(n, "")) for n in outputs})
+    return d
+
+
+CONTRACTS: dict[str, dict[str, Port]] = {
+    "controller": _ports(CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, CONTRACT_UNITS),
+    "plant": _ports(QuadrotorModel.INPUTS, QuadrotorModel.OUTPUTS, QuadrotorModel.UNITS),
+    "injector": _ports(FaultInjector.INPUTS, FaultInjector.OUTPUTS, FaultInjector.UNITS),
+    "reference": _ports((), ReferenceSchedule.OUTPUTS, ReferenceSchedule.UNITS),
+}
+ROLE_OF_MODEL = {"QuadrotorPlant": "plant", "FaultInjector": "injector",
+                 "Reference": "reference", "PID": "controller", "QANFTC": "controller",
+                 "SOSMC": "controller"}
+
+
+def contract_diff(fmu: Path | str, role: str = "controller") -> list[str]:
+    """Differences between an FMU's ports and the ``role`` contract (empty: conforms).
+
+    Lines start with ``missing``, ``extra`` or ``mismatch``. Outputs named ``diag.*`` are
+    allowed extras for a controller; parameters are never part of the contract.
+    """
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu), validate=False)
+    want = CONTRACTS[role]
+    have = {v.name: v for v in md.modelVariables if v.causality in ("input", "output")}
+    lines = []
+    for name, p in want.items():
+        v = have.get(name)
+        if v is None:
+            lines.append(f"missing   {p.causality:<6} {name} [{p.unit or '-'}]")
+            continue
+        got = {"causality": v.causality, "type": v.type, "variability": v.variability,
+               "unit": v.unit or ""}
+        exp = {"causality": p.causality, "type": p.type, "variability": p.variability,
+               "unit": p.unit}
+        for key in ("causality", "type", "variability", "unit"):
+            if got[key] != exp[key]:
+                lines.append(f"mismatch  {name}: {key} is {got[key] or '-'!r}, "
+                             f"contract says {exp[key] or '-'!r}")
+    for name, v in have.items():
+        if name in want:
+            continue
+        if role == "controller" and v.causality == "output" and name.startswith(DIAG_PREFIX):
+            continue
+        lines.append(f"extra     {v.causality:<6} {name} [{v.unit or '-'}]")
+    return lines

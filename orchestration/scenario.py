@@ -1,0 +1,171 @@
+"""Scenarios (references + fault/disturbance event list) and the standard closed loop.
+
+A scenario file (TOML or JSON; see ``docs/formats.md``)::
+
+    name = "gust"
+    description = "2 N gust on x between 30 and 32 s"
+    seed = 0                      # for {uniform = [lo, hi]} times/values
+    mass0 = 1.87                  # [kg], mass before any mass event
+    references = [[0, 6, 6, 6, 0.5], [50, 6, 6, 0, 0]]   # optional, default Table 3
+    [[events]]
+    time = 30.0
+    until = 32.0
+    target = "d_x"
+    action = "add"
+    value = 2.0
+"""
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from components.fault_fmu.injector import paper_events, parse_events
+from components.reference_fmu.schedule import TABLE3, parse_schedule
+
+from .errors import SystemFileError, UavCosimError
+from .system import Connection, Instance, System
+
+STATES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
+REFS = ("x_ref", "y_ref", "z_ref", "psi_ref")
+PLANT_INPUTS = ("F1", "F2", "F3", "F4", "d_x", "d_y", "d_z", "d_phi", "d_theta", "d_psi", "mass")
+CONTROLLERS = {"pid": "PID", "qanftc": "QANFTC", "sosmc": "SOSMC"}
+PLANT_MODEL, INJECTOR_MODEL, REFERENCE_MODEL = "QuadrotorPlant", "FaultInjector", "Reference"
+
+
+@dataclass
+class Scenario:
+    """References and events of one flight."""
+
+    name: str
+    description: str = ""
+    events: list[dict] = field(default_factory=list)
+    references: list[list[float]] = field(default_factory=lambda: [list(r) for r in TABLE3])
+    seed: int = 0
+    mass0: float = 1.87
+    stop_time: float | None = None
+    source: str = "<built-in>"
+
+    def injector_parameters(self) -> dict[str, Any]:
+        return {"events": json.dumps(self.events), "seed": int(self.seed),
+                "mass0": float(self.mass0)}
+
+    def reference_parameters(self) -> dict[str, Any]:
+        return {"schedule": json.dumps(self.references)}
+
+    def event_times(self) -> list[float]:
+        """Start times of the resolved events (random times drawn with the seed)."""
+        return sorted({e["time"] for e in parse_events(self.events, self.seed)})
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "description": self.description, "seed": self.seed,
+                "mass0": self.mass0, "references": self.references, "events": self.events,
+                "stop_time": self.stop_time, "source": self.source}
+
+
+def _builtin() -> dict[str, Scenario]:
+    return {
+        "paper": Scenario(
+            "paper", "Mushage section V: Table 3 references, Table 4 disturbances, payload "
+            "drop 1.87 -> 1.1 kg at 40 s, rotors 1/3 lose 25/30 % at 25 s, rotors 2/4 lose "
+            "40 % at 50 s", events=paper_events()),
+        "nominal": Scenario("nominal", "Table 3 references; no fault, no disturbance, "
+                            "no payload drop"),
+        "rotor-loss": Scenario(
+            "rotor-loss", "Table 3 references; rotor 1 loses 50 % at a seeded random time "
+            "in [20, 40] s", seed=7,
+            events=[{"time": {"uniform": [20.0, 40.0]}, "target": "rotor1",
+                     "action": "loss", "value": 0.5}]),
+        "bias": Scenario(
+            "bias", "Table 3 references; rotor 2 thrust bias of -0.5 N from 30 s",
+            events=[{"time": 30.0, "target": "rotor2", "action": "bias", "value": -0.5}]),
+        "gust": Scenario(
+            "gust", "Table 3 references; a 2 N gust along x from 30 to 32 s",
+            events=[{"time": 30.0, "until": 32.0, "target": "d_x", "action": "add",
+                     "value": 2.0}]),
+    }
+
+
+BUILTIN_SCENARIOS = tuple(_builtin())
+
+
+def get_scenario(name_or_path: str | Path) -> Scenario:
+    """A built-in scenario by name, or a scenario file (TOML/JSON)."""
+    builtins = _builtin()
+    if isinstance(name_or_path, str) and name_or_path in builtins:
+        return builtins[name_or_path]
+    path = Path(name_or_path)
+    if not path.exists():
+        raise UavCosimError(f"unknown scenario {str(name_or_path)!r}: not a built-in "
+                            f"({', '.join(builtins)}) and no such file")
+    return load_scenario(path)
+
+
+def load_scenario(path: Path) -> Scenario:
+    src = str(path)
+    text = path.read_bytes()
+    try:
+        data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text.decode())
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SystemFileError(f"{src}: not a valid scenario file: {e}") from None
+    if not isinstance(data, dict):
+        raise SystemFileError(f"{src}: the top level must be a table/object")
+    known = {"name", "description", "seed", "mass0", "references", "events", "stop_time"}
+    extra = set(data) - known
+    if extra:
+        raise SystemFileError(f"{src}: unknown key(s) {sorted(extra)}; known: {sorted(known)}")
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise SystemFileError(f"{src}: seed: expected an integer, got {seed!r}")
+    mass0 = data.get("mass0", 1.87)
+    if isinstance(mass0, bool) or not isinstance(mass0, (int, float)) or not mass0 > 0:
+        raise SystemFileError(f"{src}: mass0: expected a positive number, got {mass0!r}")
+    stop = data.get("stop_time")
+    if stop is not None and (isinstance(stop, bool) or not isinstance(stop, (int, float))
+                             or not stop > 0):
+        raise SystemFileError(f"{src}: stop_time: expected a positive number, got {stop!r}")
+    events = data.get("events", [])
+    try:
+        parse_events(events, seed, where=f"{src}: events")
+        refs = data.get("references", [list(r) for r in TABLE3])
+        refs = [list(r) for r in parse_schedule(refs, where=f"{src}: references")]
+    except ValueError as e:
+        raise SystemFileError(str(e)) from None
+    return Scenario(name=str(data.get("name", path.stem)),
+                    description=str(data.get("description", "")), events=events,
+                    references=refs, seed=seed, mass0=float(mass0),
+                    stop_time=float(stop) if stop is not None else None, source=src)
+
+
+def standard_connections() -> list[Connection]:
+    """reference -> controller <- plant; controller -> injector -> plant."""
+    conns = [Connection("reference", r, "controller", r) for r in REFS]
+    conns += [Connection("plant", s, "controller", s) for s in STATES]
+    conns += [Connection("controller", f"F{i}_cmd", "injector", f"F{i}_cmd") for i in range(1, 5)]
+    conns += [Connection("injector", v, "plant", v) for v in PLANT_INPUTS]
+    return conns
+
+
+def standard_system(controller_fmu: Path, fmu_dir: Path, scenario: Scenario,
+                    step: float = 0.001, stop_time: float | None = None,
+                    algorithm: str = "gauss-seidel", controller_parameters: dict | None = None,
+                    plant_parameters: dict | None = None, name: str | None = None) -> System:
+    """The four-instance closed loop of ``architecture.md`` for one scenario."""
+    fmu_dir = Path(fmu_dir)
+    stop = stop_time if stop_time is not None else (scenario.stop_time or 70.0)
+    instances = {
+        "reference": Instance("reference", fmu=fmu_dir / f"{REFERENCE_MODEL}.fmu",
+                              parameters=scenario.reference_parameters()),
+        "controller": Instance("controller", fmu=Path(controller_fmu),
+                               parameters=dict(controller_parameters or {})),
+        "injector": Instance("injector", fmu=fmu_dir / f"{INJECTOR_MODEL}.fmu",
+                             parameters=scenario.injector_parameters()),
+        "plant": Instance("plant", fmu=fmu_dir / f"{PLANT_MODEL}.fmu",
+                          parameters=dict(plant_parameters or {})),
+    }
+    return System(name=name or f"{scenario.name}-{Path(controller_fmu).stem}",
+                  instances=instances, connections=standard_connections(), step=step,
+                  stop_time=stop, algorithm=algorithm, source="<command line>",
+                  meta={"scenario": scenario.to_dict()})

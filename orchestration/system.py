@@ -1,0 +1,283 @@
+"""System structure: instances, connections, experiment settings; loaded and validated.
+
+File format (TOML or JSON, same structure; see ``docs/formats.md``)::
+
+    name = "paper-pid"
+    [experiment]
+    step = 0.001            # communication step h [s], > 0
+    stop_time = 70.0        # [s], a whole number of steps after start_time
+    start_time = 0.0
+    algorithm = "gauss-seidel"   # or "jacobi"
+    [outcome]               # crash detection (optional; defaults shown in docs)
+    ground_tolerance = 0.2
+    [instances.plant]
+    fmu = "build/fmus/QuadrotorPlant.fmu"   # relative to the file
+    parameters = { limit_thrust = false }
+    [[connections]]
+    from = "injector.F1"
+    to = "plant.F1"
+
+Structural checks happen when the file is loaded (keys, types, numbers); port checks
+(names exist, causality output -> input, types and units agree, one source per input,
+every input of the plant and the controller connected) happen against the FMUs' model
+descriptions in :meth:`System.check_ports`. Every message names the file and the key.
+"""
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import SystemFileError
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+REQUIRED_CONNECTED = ("plant", "controller")
+
+
+@dataclass(frozen=True)
+class OutcomeRules:
+    """When a flight counts as crashed (see ``docs/formats.md``)."""
+
+    ground_tolerance: float = 0.2   # [m] crashed if z < -tol while descending after take-off
+    takeoff_height: float = 0.5     # [m] take-off counts once z exceeds this
+    position_bound: float = 100.0   # [m] crashed if |x|, |y| or |z| exceeds this
+    instance: str = "plant"         # the instance whose outputs x, y, z, vz, phi, theta are checked
+
+
+@dataclass
+class Instance:
+    name: str
+    fmu: Path | None = None
+    component: type | None = None          # in-process pure component instead of an FMU
+    parameters: dict[str, Any] = field(default_factory=dict)
+    require_all_inputs: bool | None = None  # default: True for plant and controller
+
+
+@dataclass(frozen=True)
+class Connection:
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+
+    def __str__(self) -> str:
+        return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}"
+
+
+@dataclass
+class System:
+    """A validated system description."""
+
+    name: str
+    instances: dict[str, Instance]
+    connections: list[Connection]
+    step: float = 0.001
+    stop_time: float = 70.0
+    start_time: float = 0.0
+    algorithm: str = "gauss-seidel"
+    outcome: OutcomeRules = field(default_factory=OutcomeRules)
+    source: str = "<system>"
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.check_experiment()
+
+    # -- checks -------------------------------------------------------------------------
+    def _err(self, key: str, msg: str) -> SystemFileError:
+        return SystemFileError(f"{self.source}: {key}: {msg}")
+
+    def check_experiment(self) -> None:
+        for key in ("step", "stop_time", "start_time"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise self._err(f"experiment.{key}", f"expected a finite number, got {v!r}")
+        if not self.step > 0:
+            raise self._err("experiment.step", f"must be positive, got {self.step}")
+        if not self.stop_time > self.start_time:
+            raise self._err("experiment.stop_time",
+                            f"must be after start_time ({self.stop_time} <= {self.start_time})")
+        n = (self.stop_time - self.start_time) / self.step
+        if abs(n - round(n)) > 1e-6:
+            raise self._err("experiment.stop_time",
+                            f"{self.stop_time} s is not a whole number of {self.step} s steps "
+                            f"after {self.start_time} s")
+        if self.algorithm not in ALGORITHMS:
+            raise self._err("experiment.algorithm",
+                            f"unknown algorithm {self.algorithm!r}; one of {list(ALGORITHMS)}")
+        if not self.instances:
+            raise self._err("instances", "no instance defined")
+        seen = set()
+        for c in self.connections:
+            for inst, key in ((c.src, "from"), (c.dst, "to")):
+                if inst not in self.instances:
+                    raise self._err(f"connections[{str(c)}].{key}",
+                                    f"unknown instance {inst!r}; known: {sorted(self.instances)}")
+            if (c.dst, c.dst_var) in seen:
+                raise self._err(f"connections[{str(c)}]",
+                                f"input {c.dst}.{c.dst_var} has more than one source")
+            seen.add((c.dst, c.dst_var))
+
+    @property
+    def n_steps(self) -> int:
+        return int(round((self.stop_time - self.start_time) / self.step))
+
+    def check_ports(self, described: dict[str, dict[str, dict[str, Any]]]) -> None:
+        """Check the connections against ``instance -> variable -> attributes``."""
+        for c in self.connections:
+            src = described[c.src].get(c.src_var)
+            dst = described[c.dst].get(c.dst_var)
+            where = f"connections[{str(c)}]"
+            if src is None:
+                raise self._err(where, f"instance {c.src!r} has no variable {c.src_var!r}")
+            if dst is None:
+                raise self._err(where, f"instance {c.dst!r} has no variable {c.dst_var!r}")
+            if src["causality"] != "output":
+                raise self._err(where, f"{c.src}.{c.src_var} is an {src['causality']}, "
+                                "not an output")
+            if dst["causality"] != "input":
+                raise self._err(where, f"{c.dst}.{c.dst_var} is an {dst['causality']}, "
+                                "not an input")
+            if src["type"] != dst["type"]:
+                raise self._err(where, f"type mismatch: {src['type']} -> {dst['type']}")
+            if src["type"] != "Real":
+                raise self._err(where, f"only Real connections are supported, got {src['type']}")
+            su, du = src.get("unit"), dst.get("unit")
+            if su and du and su != du:
+                raise self._err(where, f"unit mismatch: {su!r} -> {du!r}")
+        connected = {(c.dst, c.dst_var) for c in self.connections}
+        for name, inst in self.instances.items():
+            need = inst.require_all_inputs
+            if need is None:
+                need = name in REQUIRED_CONNECTED
+            if not need:
+                continue
+            missing = [v for v, a in described[name].items()
+                       if a["causality"] == "input" and (name, v) not in connected]
+            if missing:
+                raise self._err(f"instances.{name}",
+                                f"input(s) not connected: {', '.join(missing)}")
+        for name, inst in self.instances.items():
+            for p in inst.parameters:
+                a = described[name].get(p)
+                if a is None:
+                    raise self._err(f"instances.{name}.parameters.{p}",
+                                    f"the FMU of {name!r} has no variable {p!r}")
+                if a["causality"] != "parameter":
+                    raise self._err(f"instances.{name}.parameters.{p}",
+                                    f"{p!r} is an {a['causality']}, not a parameter")
+
+    # -- serialisation ------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "experiment": {"step": self.step, "stop_time": self.stop_time,
+                           "start_time": self.start_time, "algorithm": self.algorithm},
+            "outcome": {k: getattr(self.outcome, k) for k in OutcomeRules.__dataclass_fields__},
+            "instances": {
+                n: {**({"fmu": str(i.fmu)} if i.fmu else {}),
+                    **({"component": f"{i.component.__module__}.{i.component.__name__}"}
+                       if i.component else {}),
+                    "parameters": dict(i.parameters)}
+                for n, i in self.instances.items()},
+            "connections": [{"from": f"{c.src}.{c.src_var}", "to": f"{c.dst}.{c.dst_var}"}
+                            for c in self.connections],
+            **({"meta": self.meta} if self.meta else {}),
+        }
+
+
+# -- loading ------------------------------------------------------------------------------
+def _read(path: Path) -> dict[str, Any]:
+    if not path.exists():
+        raise SystemFileError(f"{path}: file not found")
+    text = path.read_bytes()
+    try:
+        if path.suffix.lower() == ".json":
+            data = json.loads(text)
+        else:
+            data = tomllib.loads(text.decode("utf-8"))
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SystemFileError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'}:"
+                              f" {e}") from None
+    if not isinstance(data, dict):
+        raise SystemFileError(f"{path}: the top level must be a table/object")
+    return data
+
+
+def _endpoint(text: Any, where: str) -> tuple[str, str]:
+    if not isinstance(text, str) or text.count(".") < 1:
+        raise SystemFileError(f"{where}: expected 'instance.variable', got {text!r}")
+    inst, var = text.split(".", 1)
+    if not inst or not var:
+        raise SystemFileError(f"{where}: expected 'instance.variable', got {text!r}")
+    return inst, var
+
+
+def load_system(path: Path | str, overrides: dict[str, Any] | None = None) -> System:
+    """Load and structurally validate a system file (TOML or JSON)."""
+    path = Path(path)
+    data = _read(path)
+    src = str(path)
+    known = {"name", "experiment", "outcome", "instances", "connections", "meta"}
+    extra = set(data) - known
+    if extra:
+        raise SystemFileError(f"{src}: unknown top-level key(s) {sorted(extra)}; "
+                              f"known: {sorted(known)}")
+    exp = data.get("experiment", {})
+    if not isinstance(exp, dict):
+        raise SystemFileError(f"{src}: experiment: expected a table")
+    bad = set(exp) - {"step", "stop_time", "start_time", "algorithm"}
+    if bad:
+        raise SystemFileError(f"{src}: experiment: unknown key(s) {sorted(bad)}")
+    exp = {**exp, **(overrides or {})}
+    oc = data.get("outcome", {})
+    if not isinstance(oc, dict) or set(oc) - set(OutcomeRules.__dataclass_fields__):
+        raise SystemFileError(f"{src}: outcome: expected a table with keys among "
+                              f"{sorted(OutcomeRules.__dataclass_fields__)}")
+    for k, v in oc.items():
+        if k != "instance" and (isinstance(v, bool) or not isinstance(v, (int, float))):
+            raise SystemFileError(f"{src}: outcome.{k}: expected a number, got {v!r}")
+    raw_inst = data.get("instances")
+    if not isinstance(raw_inst, dict) or not raw_inst:
+        raise SystemFileError(f"{src}: instances: expected a table with at least one instance")
+    instances = {}
+    for name, spec in raw_inst.items():
+        where = f"{src}: instances.{name}"
+        if not isinstance(spec, dict):
+            raise SystemFileError(f"{where}: expected a table")
+        bad = set(spec) - {"fmu", "parameters", "require_all_inputs"}
+        if bad:
+            raise SystemFileError(f"{where}: unknown key(s) {sorted(bad)}")
+        fmu = spec.get("fmu")
+        if not isinstance(fmu, str) or not fmu:
+            raise SystemFileError(f"{where}.fmu: expected the path of an FMU file")
+        fmu_path = Path(fmu)
+        if not fmu_path.is_absolute():
+            fmu_path = (path.parent / fmu_path).resolve()
+        params = spec.get("parameters", {})
+        if not isinstance(params, dict):
+            raise SystemFileError(f"{where}.parameters: expected a table")
+        req = spec.get("require_all_inputs")
+        if req is not None and not isinstance(req, bool):
+            raise SystemFileError(f"{where}.require_all_inputs: expected true or false")
+        instances[name] = Instance(name, fmu=fmu_path, parameters=dict(params),
+                                   require_all_inputs=req)
+    raw_conn = data.get("connections", [])
+    if not isinstance(raw_conn, list):
+        raise SystemFileError(f"{src}: connections: expected a list of {{from, to}} tables")
+    conns = []
+    for i, c in enumerate(raw_conn):
+        where = f"{src}: connections[{i}]"
+        if not isinstance(c, dict) or set(c) != {"from", "to"}:
+            raise SystemFileError(f"{where}: expected a table with exactly 'from' and 'to'")
+        s, sv = _endpoint(c["from"], f"{where}.from")
+        d, dv = _endpoint(c["to"], f"{where}.to")
+        conns.append(Connection(s, sv, d, dv))
+    name = data.get("name", path.stem)
+    return System(name=str(name), instances=instances, connections=conns,
+                  step=exp.get("step", 0.001), stop_time=exp.get("stop_time", 70.0),
+                  start_time=exp.get("start_time", 0.0),
+                  algorithm=exp.get("algorithm", "gauss-seidel"),
+                  outcome=OutcomeRules(**oc), source=src, meta=data.get("meta", {}))

@@ -1,0 +1,309 @@
+"""Simulation units the master steps: an FMU through fmpy, or a pure component in-process.
+
+Both expose the same small interface, so that the same algorithm runs the FMUs and, for
+the benchmark and quick studies, the same component code without FMI:
+
+``inputs``, ``outputs`` (names), ``depends`` (output -> inputs with direct feedthrough),
+``instantiate()``, ``set_parameters(dict)``, ``initialize(t0, stop)``,
+``input_setter(indices)`` -> ``f(values)``, ``get_outputs()`` -> list of floats,
+``do_step(t, h)``, ``terminate()``, ``free()``.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import shutil
+from collections import deque
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from .errors import FmuCallError, UavCosimError
+
+
+class FmuUnit:
+    """One FMU instance (FMI 2.0 Co-Simulation) driven through fmpy's ``FMU2Slave``.
+
+    Log messages of the FMU (logging is always on, so Python tracebacks from pythonfmu
+    slaves are kept) are collected per instance; a failed call raises
+    :class:`FmuCallError` with the instance, the time and those messages.
+    """
+
+    def __init__(self, name: str, path: Path | str, unzip_dir: str | None = None):
+        from fmpy import extract, read_model_description
+
+        self.name = name
+        self.path = Path(path)
+        if not self.path.exists():
+            raise UavCosimError(f"instance {name!r}: FMU file not found: {self.path}")
+        try:
+            self.md = read_model_description(str(self.path), validate=False)
+        except Exception as e:  # fmpy raises several types for broken archives
+            raise UavCosimError(f"instance {name!r}: cannot read {self.path}: {e}") from None
+        if self.md.coSimulation is None:
+            raise UavCosimError(f"instance {name!r}: {self.path} is not a Co-Simulation FMU")
+        self._own_dir = unzip_dir is None
+        self.unzip_dir = unzip_dir or extract(str(self.path))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
+        self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
+        self.depends = self._dependencies()
+        self.messages: deque[str] = deque(maxlen=200)
+        self.slave = None
+        self.t = 0.0
+        self._instantiated = False
+        self._initialized = False
+        out_vrs = [self.vars[n].valueReference for n in self.outputs]
+        self._out_n = len(out_vrs)
+        self._out_vr = (ctypes.c_uint * self._out_n)(*out_vrs)
+        self._out_val = (ctypes.c_double * self._out_n)()
+
+    def _dependencies(self) -> dict[str, set[str]]:
+        """Output -> inputs it depends on, from ``ModelStructure/Outputs``.
+
+        An output without a ``dependencies`` attribute depends on every input (FMI 2.0,
+        section 2.2.8).
+        """
+        deps: dict[str, set[str]] = {}
+        listed = {u.variable.name: u for u in self.md.outputs}
+        for name in self.outputs:
+            u = listed.get(name)
+            if u is None or u.dependencies is None:
+                deps[name] = set(self.inputs)
+            else:
+                deps[name] = {d.name for d in u.dependencies if d.causality == "input"}
+        return deps
+
+    # -- FMI calls ----------------------------------------------------------------------
+    def _log(self, component, instance_name, status, category, message):
+        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+        self.messages.append(text)
+
+    def _fail(self, function: str, status: int):
+        raise FmuCallError(self.name, function, self.t, status, list(self.messages)[-20:])
+
+    def instantiate(self) -> None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
+                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                               fmi2CallbackLoggerTYPE)
+        from fmpy.fmi1 import FMICallException
+
+        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                               modelIdentifier=self.md.coSimulation.modelIdentifier,
+                               instanceName=self.name)
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+            addLoggerProxy(ctypes.byref(cb))
+        except Exception:  # pragma: no cover - fmpy without the proxy: messages unformatted
+            pass
+        self._callbacks = cb  # keep alive while the instance lives
+        try:
+            self.slave.instantiate(callbacks=cb, loggingOn=True)
+        except FMICallException:
+            self._fail("fmi2Instantiate", 3)
+        except Exception as e:
+            raise FmuCallError(self.name, "fmi2Instantiate", self.t, 3,
+                               list(self.messages) + [str(e)]) from None
+        self._instantiated = True
+        f = self.slave._functions
+        self._set_real = f["fmi2SetReal"]
+        self._get_real = f["fmi2GetReal"]
+        self._do_step = f["fmi2DoStep"]
+        self._c = self.slave.component
+
+    def _call(self, function: str, *args) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            getattr(self.slave, function)(*args)
+        except FMICallException as e:
+            self._fail("fmi2" + function[0].upper() + function[1:], getattr(e, "status", 3))
+
+    def set_parameters(self, values: dict[str, Any]) -> None:
+        """Set parameter start values by name (before initialization)."""
+        for name, value in values.items():
+            v = self.vars.get(name)
+            if v is None:
+                raise UavCosimError(f"instance {self.name!r}: unknown parameter {name!r}")
+            if v.causality not in ("parameter", "input"):
+                raise UavCosimError(f"instance {self.name!r}: {name!r} is a {v.causality}, "
+                                    "not a parameter")
+            vr = [v.valueReference]
+            try:
+                if v.type == "Real":
+                    value = float(value)
+                    self._call("setReal", vr, [value])
+                elif v.type in ("Integer", "Enumeration"):
+                    if isinstance(value, bool) or float(value) != int(float(value)):
+                        raise ValueError
+                    self._call("setInteger", vr, [int(float(value))])
+                elif v.type == "Boolean":
+                    if not isinstance(value, bool):
+                        raise ValueError
+                    self._call("setBoolean", vr, [value])
+                elif v.type == "String":
+                    if not isinstance(value, str):
+                        import json
+                        value = json.dumps(value)
+                    self._call("setString", vr, [value])
+            except (TypeError, ValueError):
+                raise UavCosimError(f"instance {self.name!r}: parameter {name!r} is "
+                                    f"{v.type}, got {value!r}") from None
+
+    def initialize(self, t0: float, stop: float | None) -> None:
+        self.t = t0
+        self._call("setupExperiment", None, t0, stop)
+        self._call("enterInitializationMode")
+        self._call("exitInitializationMode")
+        self._initialized = True
+
+    def input_setter(self, indices: Sequence[int]) -> Callable[[Sequence[float]], None]:
+        """A fast setter of the inputs at ``indices`` (preallocated ctypes arrays)."""
+        n = len(indices)
+        vr = (ctypes.c_uint * n)(*[self.vars[self.inputs[i]].valueReference for i in indices])
+        val = (ctypes.c_double * n)()
+        set_real, c = self._set_real, self._c
+
+        def setter(values: Sequence[float]) -> None:
+            val[:] = values
+            status = set_real(c, vr, n, val)
+            if status > 1:
+                self._fail("fmi2SetReal", status)
+        return setter
+
+    def get_outputs(self) -> list[float]:
+        status = self._get_real(self._c, self._out_vr, self._out_n, self._out_val)
+        if status > 1:
+            self._fail("fmi2GetReal", status)
+        return self._out_val[:]
+
+    def do_step(self, t: float, h: float) -> None:
+        self.t = t
+        status = self._do_step(self._c, t, h, 1)
+        if status > 1:
+            self._fail("fmi2DoStep", status)
+        self.t = t + h
+
+    def terminate(self) -> None:
+        if self._initialized:
+            self._initialized = False
+            try:
+                self.slave.terminate()
+            except Exception:  # a fatal FMU may refuse; freeing still proceeds
+                pass
+
+    def free(self) -> None:
+        if self._instantiated:
+            self._instantiated = False
+            try:
+                self.slave.freeInstance()
+            except Exception:
+                pass
+        if self.slave is not None:
+            try:
+                self.slave.freeLibrary()
+            except Exception:
+                pass
+            self.slave = None
+        if self._own_dir:
+            shutil.rmtree(self.unzip_dir, ignore_errors=True)
+
+    def describe(self) -> dict[str, dict[str, Any]]:
+        """Name -> {causality, type, variability, unit} of every variable."""
+        return {v.name: {"causality": v.causality, "type": v.type,
+                         "variability": v.variability, "unit": v.unit}
+                for v in self.md.modelVariables}
+
+
+class ComponentUnit:
+    """A pure component run in-process, with the same interface as :class:`FmuUnit`."""
+
+    def __init__(self, name: str, component_cls: type, parameters: dict | None = None):
+        from components.common.component import params_from_flat
+
+        self.name = name
+        self.cls = component_cls
+        self.inputs = list(component_cls.INPUTS)
+        self.outputs = list(component_cls.OUTPUTS)
+        self.depends = {o: set(component_cls.DEPENDS.get(o, ())) for o in self.outputs}
+        self._params_from_flat = params_from_flat
+        self._param_values: dict[str, Any] = dict(parameters or {})
+        self.comp = None
+        self.t = 0.0
+        self.messages: deque[str] = deque(maxlen=50)
+
+    def instantiate(self) -> None:
+        self._u = list(self.cls.default_inputs(self.cls.Params()))
+
+    def set_parameters(self, values: dict[str, Any]) -> None:
+        self._param_values.update(values)
+
+    def initialize(self, t0: float, stop: float | None) -> None:
+        self.t = t0
+        try:
+            params = self._params_from_flat(self.cls.Params, self._param_values)
+            self.comp = self.cls(params, t0)
+        except (KeyError, ValueError) as e:
+            raise UavCosimError(f"instance {self.name!r}: {e}") from None
+        self._u = list(self.cls.default_inputs(params))
+        self._dirty = True
+
+    def input_setter(self, indices: Sequence[int]) -> Callable[[Sequence[float]], None]:
+        u = self._u
+        idx = list(indices)
+
+        def setter(values: Sequence[float]) -> None:
+            for i, v in zip(idx, values):
+                u[i] = v
+            self._dirty = True
+        return setter
+
+    def get_outputs(self) -> list[float]:
+        if self._dirty:
+            try:
+                self._y = self.comp.evaluate(self.t, self._u)
+            except Exception as e:
+                raise FmuCallError(self.name, "evaluate", self.t, 4,
+                                   [f"{type(e).__name__}: {e}"]) from None
+            self._dirty = False
+        return list(self._y)
+
+    def do_step(self, t: float, h: float) -> None:
+        self.t = t
+        try:
+            self.comp.advance(t, h, self._u)
+        except Exception as e:
+            raise FmuCallError(self.name, "advance", t, 4, [f"{type(e).__name__}: {e}"]) from None
+        self.t = t + h
+        self._dirty = True
+
+    def terminate(self) -> None:
+        pass
+
+    def free(self) -> None:
+        self.comp = None
+
+    def describe(self) -> dict[str, dict[str, Any]]:
+        d = {n: {"causality": "input", "type": "Real", "variability": "continuous",
+                 "unit": self.cls.UNITS.get(n)} for n in self.inputs}
+        d.update({n: {"causality": "output", "type": "Real", "variability": "continuous",
+                      "unit": self.cls.UNITS.get(n)} for n in self.outputs})
+        from components.common.component import flat_parameters
+
+        kinds = {bool: "Boolean", int: "Integer", float: "Real", str: "String"}
+        for name, _f, _i, default, unit, _d in flat_parameters(self.cls.Params):
+            d[name] = {"causality": "parameter", "type": kinds.get(type(default), "Real"),
+                       "variability": "fixed", "unit": unit or None}
+        return d
+
+
+def finite(values: Sequence[float]) -> bool:
+    """True if every value is finite (one sum, then a per-value check only on failure)."""
+    s = sum(values)
+    if s - s == 0.0:
+        return True
+    return all(map(math.isfinite, values))
