@@ -242,6 +242,8 @@ def simulate(system: System, csv_path: Path | str | None = None,
             u.terminate()
         for u in reversed(started):
             u.free()
+        for u in units.values():
+            u.unload()
         _cleanup_dirs(dirs)
         if rec is not None:
             rec.close()

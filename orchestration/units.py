@@ -197,12 +197,18 @@ class FmuUnit:
                 pass
 
     def free(self) -> None:
+        """``fmi2FreeInstance``. Call :meth:`unload` only after every instance is freed:
+        instances of one FMU share its library, and unloading it under a live instance
+        crashes pythonfmu."""
         if self._instantiated:
             self._instantiated = False
             try:
                 self.slave.freeInstance()
             except Exception:
                 pass
+
+    def unload(self) -> None:
+        """Unload the shared library and remove this unit's own extraction folder."""
         if self.slave is not None:
             try:
                 self.slave.freeLibrary()
@@ -286,6 +292,9 @@ class ComponentUnit:
 
     def free(self) -> None:
         self.comp = None
+
+    def unload(self) -> None:
+        pass
 
     def describe(self) -> dict[str, dict[str, Any]]:
         d = {n: {"causality": "input", "type": "Real", "variability": "continuous",

@@ -1,0 +1,20 @@
+"""Mock FMU for master tests: output ``y`` is the FMU's own time (no inputs)."""
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class Clock(Fmi2Slave):
+    """``y(t) = t``: advanced only by doStep, so it reveals the master's clock."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.t = 0.0
+        self.register_variable(Real("y", causality=Fmi2Causality.output,
+                                    variability=Fmi2Variability.continuous,
+                                    getter=lambda: self.t))
+
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self.t = start_time
+
+    def do_step(self, current_time, step_size):
+        self.t = current_time + step_size
+        return True

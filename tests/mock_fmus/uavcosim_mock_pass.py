@@ -1,0 +1,20 @@
+"""Mock FMU for master tests: ``y = u`` with direct feedthrough; fails when u < -1."""
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class Pass(Fmi2Slave):
+    """Pass-through; ``do_step`` raises for ``u < -1`` to test error reporting."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.u = 0.0
+        self.register_variable(Real("u", causality=Fmi2Causality.input,
+                                    variability=Fmi2Variability.continuous, start=0.0))
+        self.register_variable(Real("y", causality=Fmi2Causality.output,
+                                    variability=Fmi2Variability.continuous,
+                                    getter=lambda: self.u))
+
+    def do_step(self, current_time, step_size):
+        if self.u < -1.0:
+            raise ValueError(f"mock failure: u = {self.u} < -1 at t = {current_time}")
+        return True
