@@ -146,3 +146,26 @@ def ensure_fmus(models, out_dir: Path | str = DEFAULT_FMU_DIR, force: bool = Fal
             build_fmu(model, out_dir)
         paths[model] = path
     return paths
+
+
+def component_class(model: str) -> type:
+    """The pure component class behind an FMU model (for in-process runs)."""
+    if model not in available_models():
+        raise UavCosimError(f"FMU model {model!r} is not available in this checkout")
+    module = importlib.import_module(f"components.{FMUS[model].module}")
+    return getattr(module, model).component_cls
+
+
+def in_process(system):
+    """A copy of ``system`` whose instances run the pure components without FMI."""
+    import copy
+
+    from fmpy import read_model_description
+
+    clone = copy.deepcopy(system)
+    for inst in clone.instances.values():
+        if inst.fmu is not None:
+            model = read_model_description(str(inst.fmu), validate=False).modelName
+            inst.component = component_class(model)
+            inst.fmu = None
+    return clone

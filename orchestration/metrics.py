@@ -1,0 +1,776 @@
+"""Performance metrics of one co-simulation run (pure functions on the result DataFrame).
+
+A result is a :class:`pandas.DataFrame` with a column ``time`` [s] on a uniform grid
+``t = t0 + k h`` and columns ``instance.variable``:
+
+* ``reference.x_ref, y_ref, z_ref`` [m], ``reference.psi_ref`` [rad] (piecewise constant,
+  paper Table 3);
+* ``plant.x, y, z`` [m], ``plant.psi`` [rad] (and the other states);
+* ``controller.u1 .. u3`` [N], ``controller.u4`` [N m], ``controller.F1_cmd .. F4_cmd`` [N],
+  optional ``controller.diag.*`` (adaptive estimates);
+* ``injector.F1 .. F4`` [N] (effective rotor thrusts).
+
+Conventions shared by every function (the exact definitions are in each docstring):
+
+* tracking error ``e = plant - reference``; the yaw error is wrapped to ``[-pi, pi)``;
+* a *segment* is a maximal run of rows with the same reference (any of ``x_ref, y_ref,
+  z_ref, psi_ref`` changing starts a new one); it covers ``[t_start, t_end)``, the last one
+  ``[t_start, t_last]``;
+* reductions ignore NaN samples (a diverged run keeps the metrics of its finite part;
+  :func:`summarize` reports the first non-finite time); an empty reduction gives NaN;
+* time integrals use the zero-order-hold rule ``sum_k f(t_k) h`` over ``t_k < t_last``,
+  exact for the co-simulation's piecewise-constant signals.
+
+Every function is vectorised numpy; :func:`summarize` of 200 000 rows takes well under 1 s.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "MetricsError", "AXES", "POSITION_AXES", "normalise_events", "tracking_errors",
+    "segments", "end_of_segment_errors", "tracking_metrics", "step_metrics",
+    "recovery_times", "control_effort", "thrust_extremes", "diagnostic_extremes",
+    "summarize", "to_jsonable",
+]
+
+AXES = ("x", "y", "z", "psi")
+POSITION_AXES = ("x", "y", "z")
+REF_COLUMNS = {a: f"reference.{a}_ref" for a in AXES}
+PLANT_COLUMNS = {a: f"plant.{a}" for a in AXES}
+CONTROL_COLUMNS = tuple(f"controller.u{i}" for i in range(1, 5))
+THRUST_COLUMNS = tuple(f"injector.F{i}" for i in range(1, 5))
+COMMAND_COLUMNS = tuple(f"controller.F{i}_cmd" for i in range(1, 5))
+STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
+DIAG_MARKER = ".diag."
+
+_REF_ATOL = 1e-9      # a reference "changes" when it moves by more than this
+
+
+class MetricsError(ValueError):
+    """A result table cannot be evaluated (missing column, too few rows, bad event)."""
+
+
+# --------------------------------------------------------------------------- helpers
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Wrap angles [rad] to ``[-pi, pi)``."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _col(df: pd.DataFrame, name: str) -> np.ndarray:
+    if name not in df.columns:
+        raise MetricsError(f"result table has no column {name!r} "
+                           f"(columns: {', '.join(map(str, df.columns[:12]))}"
+                           f"{', ...' if len(df.columns) > 12 else ''})")
+    return df[name].to_numpy(dtype=float)
+
+
+def _time(df: pd.DataFrame) -> np.ndarray:
+    t = _col(df, "time")
+    if t.size < 2:
+        raise MetricsError(f"result table needs at least 2 rows, has {t.size}")
+    return t
+
+
+def _step_of(t: np.ndarray) -> float:
+    """Communication step h [s] of a uniform time grid.
+
+    The mean step ``(t_last - t0) / (n - 1)`` (free of per-row rounding) when it agrees
+    with the median step to 1e-6, else the median step.
+    """
+    h_med = float(np.median(np.diff(t)))
+    if not h_med > 0.0:
+        raise MetricsError(f"time column is not increasing (median step {h_med!r} s)")
+    h_mean = float((t[-1] - t[0]) / (t.size - 1))
+    return h_mean if abs(h_mean - h_med) <= 1e-6 * h_med else h_med
+
+
+def _tol(h: float) -> float:
+    """Tolerance [s] for comparing grid times that went through float arithmetic."""
+    return 1e-6 * h
+
+
+def _nanmax(a: np.ndarray) -> float:
+    if a.size == 0 or np.all(np.isnan(a)):
+        return math.nan
+    return float(np.nanmax(a))
+
+
+def _nanmin(a: np.ndarray) -> float:
+    if a.size == 0 or np.all(np.isnan(a)):
+        return math.nan
+    return float(np.nanmin(a))
+
+
+def _seg_max(a: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """NaN-ignoring maximum of ``a`` over the index segments that begin at ``starts``.
+
+    A segment with no non-NaN sample gives NaN.
+    """
+    finite = np.add.reduceat((~np.isnan(a)).astype(np.intp), starts)
+    r = np.maximum.reduceat(np.where(np.isnan(a), -np.inf, a), starts)
+    r[finite == 0] = np.nan
+    return r
+
+
+def _seg_min(a: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    return -_seg_max(-a, starts)
+
+
+def _seg_sum(a: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    return np.add.reduceat(np.where(np.isnan(a), 0.0, a), starts)
+
+
+def _seg_mean(a: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    finite = ~np.isnan(a)
+    n = np.add.reduceat(finite.astype(float), starts)
+    s = np.add.reduceat(np.where(finite, a, 0.0), starts)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, s / np.where(n > 0, n, 1.0), np.nan)
+
+
+def _references(df: pd.DataFrame) -> np.ndarray:
+    """Reference array, shape (n, 4), columns in ``AXES`` order."""
+    return np.column_stack([_col(df, REF_COLUMNS[a]) for a in AXES])
+
+
+def _segment_starts(df: pd.DataFrame) -> np.ndarray:
+    """Row indices where a segment starts (0 first), ascending."""
+    ref = _references(df)
+    d = np.abs(np.diff(ref, axis=0))
+    changed = np.any(d > _REF_ATOL, axis=1)
+    return np.concatenate(([0], np.flatnonzero(changed) + 1)).astype(np.intp)
+
+
+def tracking_errors(df: pd.DataFrame) -> dict[str, np.ndarray]:
+    """Tracking errors ``e = plant - reference`` of x, y, z [m] and psi [rad].
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table with ``reference.*_ref`` and ``plant.{x,y,z,psi}`` columns.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        ``{"x", "y", "z", "psi"}``, each of shape (n,); the yaw error is wrapped to
+        ``[-pi, pi)``.
+    """
+    e = {a: _col(df, PLANT_COLUMNS[a]) - _col(df, REF_COLUMNS[a]) for a in AXES}
+    e["psi"] = _wrap(e["psi"])
+    return e
+
+
+def normalise_events(events: Any) -> list[tuple[float, str]]:
+    """Bring an event list to ``[(time [s], label), ...]``, sorted, one entry per time.
+
+    Parameters
+    ----------
+    events : None, sequence or mapping
+        Accepted items: a number ``t``; a pair ``(t, label)``; a mapping with ``"time"`` or
+        ``"t"`` and optionally ``"label"`` / ``"name"`` / ``"description"``; an object with
+        a ``time`` (or ``t``) attribute and optionally ``label``. A mapping
+        ``{label: t}`` is accepted too. Several entries at the same time (within 1e-9 s)
+        are merged, their labels joined with ``" + "``.
+
+    Returns
+    -------
+    list of (float, str)
+        Event times [s] ascending with their labels (``"t=25 s"`` when none was given).
+    """
+    if events is None:
+        return []
+    if isinstance(events, Mapping):
+        items: Iterable[Any] = [(t, lab) for lab, t in events.items()]
+    else:
+        items = events
+    out: list[tuple[float, str]] = []
+    for ev in items:
+        label = None
+        if isinstance(ev, numbers.Real):
+            t = ev
+        elif isinstance(ev, Mapping):
+            t = ev.get("time", ev.get("t"))
+            label = ev.get("label", ev.get("name", ev.get("description")))
+        elif isinstance(ev, (tuple, list)) and len(ev) >= 1:
+            t = ev[0]
+            label = ev[1] if len(ev) > 1 else None
+        elif hasattr(ev, "time") or hasattr(ev, "t"):
+            t = getattr(ev, "time", getattr(ev, "t", None))
+            label = getattr(ev, "label", getattr(ev, "name", None))
+        else:
+            raise MetricsError(f"cannot read an event time from {ev!r}")
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise MetricsError(f"event {ev!r} has no numeric time") from None
+        if not math.isfinite(t):
+            raise MetricsError(f"event {ev!r} has a non-finite time")
+        out.append((t, str(label) if label is not None else f"t={t:g} s"))
+    out.sort(key=lambda e: e[0])
+    merged: list[tuple[float, str]] = []
+    for t, lab in out:
+        if merged and abs(t - merged[-1][0]) <= 1e-9:
+            if lab not in merged[-1][1].split(" + "):
+                merged[-1] = (merged[-1][0], merged[-1][1] + " + " + lab)
+        else:
+            merged.append((t, lab))
+    return merged
+
+
+# --------------------------------------------------------------------------- segments
+def segments(df: pd.DataFrame) -> list[tuple[float, float]]:
+    """Reference segments (paper Table 3) detected from the data.
+
+    A new segment starts at every row whose reference (any of ``x_ref, y_ref, z_ref,
+    psi_ref``) differs from the previous row's by more than 1e-9.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table with ``time`` [s] and ``reference.*_ref``.
+
+    Returns
+    -------
+    list of (float, float)
+        ``(t_start, t_end)`` [s] per segment: ``t_start`` is the time of the first row with
+        the new reference, ``t_end`` the next segment's ``t_start`` (the segment covers
+        ``[t_start, t_end)``), and for the last segment the last time (covered inclusive).
+        For the paper's scenario over 0-70 s: (0, 10), (10, 20), ..., (50, 70).
+    """
+    t = _time(df)
+    starts = _segment_starts(df)
+    ends = np.append(t[starts[1:]], t[-1])
+    return [(float(a), float(b)) for a, b in zip(t[starts], ends)]
+
+
+def _segment_index_ranges(df: pd.DataFrame) -> list[tuple[int, int]]:
+    """Row index ranges ``[i0, i1)`` of the segments (the last one ends at ``n``)."""
+    starts = _segment_starts(df)
+    ends = np.append(starts[1:], len(df))
+    return [(int(a), int(b)) for a, b in zip(starts, ends)]
+
+
+def end_of_segment_errors(df: pd.DataFrame, window: float = 1.0) -> list[dict[str, Any]]:
+    """Largest tracking error at the end of each reference segment.
+
+    Definition: for a segment ``[t_start, t_end)`` the rows with
+    ``t_end - window <= t < t_end`` (the last segment: ``t_last - window <= t <= t_last``;
+    a segment shorter than ``window`` is used whole) give ``max |e_a|`` for each axis
+    ``a`` in x, y, z [m] and psi [rad] (wrapped), and ``pos = max(|e_x|, |e_y|, |e_z|)``.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table (``time``, ``reference.*_ref``, ``plant.{x,y,z,psi}``).
+    window : float, default 1.0
+        Length [s] of the evaluation window at the end of each segment.
+
+    Returns
+    -------
+    list of dict
+        Per segment: ``t_start``, ``t_end``, ``window_start`` [s], and ``x``, ``y``, ``z``,
+        ``pos`` [m], ``psi`` [rad].
+    """
+    if not window > 0:
+        raise MetricsError(f"end-of-segment window must be positive, got {window!r} s")
+    t = _time(df)
+    tol = _tol(_step_of(t))
+    e = tracking_errors(df)
+    absx = {a: np.abs(e[a]) for a in AXES}
+    rows = []
+    for (i0, i1), (ts, te) in zip(_segment_index_ranges(df), segments(df)):
+        seg_t = t[i0:i1]
+        w0 = max(te - window, ts)
+        j0 = i0 + int(np.searchsorted(seg_t, w0 - tol, side="left"))
+        row: dict[str, Any] = {"t_start": ts, "t_end": te, "window_start": float(t[j0])}
+        for a in AXES:
+            row[a] = _nanmax(absx[a][j0:i1])
+        row["pos"] = _nanmax(np.array([row["x"], row["y"], row["z"]]))
+        rows.append(row)
+    return rows
+
+
+# --------------------------------------------------------------------------- tracking
+def tracking_metrics(df: pd.DataFrame) -> dict[str, Any]:
+    """RMSE and largest absolute error of x, y, z [m] and psi [rad], overall and per segment.
+
+    Definition: ``rmse_a = sqrt(mean_k e_a(t_k)^2)`` and ``max_abs_a = max_k |e_a(t_k)|``
+    over all rows (overall) or over the rows of one segment ``[t_start, t_end)``; on the
+    uniform grid the sample mean is the time mean. Yaw error wrapped to ``[-pi, pi)``.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table (``time``, ``reference.*_ref``, ``plant.{x,y,z,psi}``).
+
+    Returns
+    -------
+    dict
+        ``{"overall": {axis: {"rmse", "max_abs"}}, "segments": [{"t_start", "t_end",
+        axis: {"rmse", "max_abs"}}, ...]}`` with axis in x, y, z, psi.
+    """
+    e = tracking_errors(df)
+    starts = _segment_starts(df)
+    seg_list = segments(df)
+    overall = {}
+    per_seg = [{"t_start": ts, "t_end": te} for ts, te in seg_list]
+    for a in AXES:
+        sq = e[a] ** 2
+        ab = np.abs(e[a])
+        overall[a] = {"rmse": math.sqrt(_seg_mean(sq, np.array([0]))[0]),
+                      "max_abs": _nanmax(ab)}
+        rm = np.sqrt(_seg_mean(sq, starts))
+        mx = _seg_max(ab, starts)
+        for k, seg in enumerate(per_seg):
+            seg[a] = {"rmse": float(rm[k]), "max_abs": float(mx[k])}
+    return {"overall": overall, "segments": per_seg}
+
+
+# --------------------------------------------------------------------------- steps
+def _window_end_index(t: np.ndarray, t0: float, stops: Sequence[float], tol: float) -> int:
+    """Exclusive row index of the first stop time strictly after ``t0`` (else ``n``)."""
+    later = [s for s in stops if s > t0 + tol]
+    if not later:
+        return len(t)
+    return int(np.searchsorted(t, min(later) - tol, side="left"))
+
+
+def _settling(dev: np.ndarray, t: np.ndarray, t0: float, band: float) -> float | None:
+    """Time after ``t0`` from which ``|dev| <= band`` holds to the end of the window.
+
+    ``None`` when the last sample is outside the band (not settled within the window);
+    ``0.0`` when no sample is outside. NaN samples count as outside.
+    """
+    outside = ~(np.abs(dev) <= band)
+    if not outside.any():
+        return 0.0
+    k = int(np.flatnonzero(outside)[-1])
+    if k == dev.size - 1:
+        return None
+    return float(t[k + 1] - t0)
+
+
+def step_metrics(df: pd.DataFrame, events: Any = None, band_rel: float = 0.02,
+                 band_abs: float = 0.1) -> list[dict[str, Any]]:
+    """Overshoot and settling time of each reference step, per axis that steps.
+
+    Definitions, for a step of axis ``a`` at ``t_s`` (a segment start) from ``r_old`` to
+    ``r_new``:
+
+    * step size ``D = r_new - r_old`` (yaw: wrapped). At the first segment ``r_old`` is the
+      plant's initial value ``y(t0)`` (the take-off step from rest); an axis steps when
+      ``|D| > 1e-9``;
+    * evaluation window ``W = [t_s, t_w)``: ``t_w`` is the next segment start or the next
+      event strictly after ``t_s``, whichever comes first (the last window ends at
+      ``t_last`` inclusive), so that a fault inside a segment is not read as a slow step;
+    * deviation ``d(t) = y(t) - r_new`` (yaw wrapped);
+    * overshoot [%] ``= 100 * max(0, max_W sign(D) d(t)) / |D|``, i.e. how far the output
+      passes the new reference, relative to the step size;
+    * settling time [s] into a band ``b``: ``T = t_{k+1} - t_s`` where ``t_k`` is the last
+      sample in ``W`` with ``|d| > b``; ``0`` when no sample of ``W`` is outside; ``None``
+      when the last sample of ``W`` is outside (not settled within ``W``). Two bands are
+      reported: relative ``b = band_rel * |D|`` (2 % by default) and absolute
+      ``b = band_abs`` (0.1 m or 0.1 rad by default).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table (``time``, ``reference.*_ref``, ``plant.{x,y,z,psi}``).
+    events : optional
+        Event list (see :func:`normalise_events`); each event time closes a step window.
+    band_rel : float, default 0.02
+        Relative settling band, fraction of ``|D|``.
+    band_abs : float, default 0.1
+        Absolute settling band [m for x, y, z; rad for psi].
+
+    Returns
+    -------
+    list of dict
+        Per step and axis: ``t_step``, ``axis``, ``from``, ``to``, ``size``,
+        ``window_end`` [s], ``overshoot_pct``, ``peak_time`` [s after ``t_step``, time of
+        the largest ``sign(D) d``; None without overshoot], ``settling_time_rel``, ``settling_time_abs`` [s after
+        ``t_step`` or None], ``band_rel``, ``band_abs``.
+    """
+    t = _time(df)
+    tol = _tol(_step_of(t))
+    ref = _references(df)
+    y = np.column_stack([_col(df, PLANT_COLUMNS[a]) for a in AXES])
+    ranges = _segment_index_ranges(df)
+    stops = [t[i0] for i0, _ in ranges[1:]] + [te for te, _ in normalise_events(events)]
+    out = []
+    for k, (i0, _i1) in enumerate(ranges):
+        old = y[0] if k == 0 else ref[i0 - 1]
+        new = ref[i0]
+        size = new - old
+        size[3] = _wrap(size[3])
+        j1 = _window_end_index(t, t[i0], stops, tol)
+        j1 = max(j1, i0 + 1)
+        tw = t[i0:j1]
+        for ai, a in enumerate(AXES):
+            D = float(size[ai])
+            if not abs(D) > _REF_ATOL:
+                continue
+            dev = y[i0:j1, ai] - new[ai]
+            if a == "psi":
+                dev = _wrap(dev)
+            signed = np.sign(D) * dev
+            peak = _nanmax(signed)
+            kp = int(np.nanargmax(signed)) if np.isfinite(peak) and peak > 0 else None
+            out.append({
+                "t_step": float(t[i0]), "axis": a, "from": float(old[ai]),
+                "to": float(new[ai]), "size": D,
+                "window_end": float(t[j1]) if j1 < len(t) else float(t[-1]),
+                "overshoot_pct": 100.0 * max(0.0, peak) / abs(D) if np.isfinite(peak) else math.nan,
+                "peak_time": float(tw[kp] - t[i0]) if kp is not None else None,
+                "settling_time_rel": _settling(dev, tw, t[i0], band_rel * abs(D)),
+                "settling_time_abs": _settling(dev, tw, t[i0], band_abs),
+                "band_rel": band_rel, "band_abs": band_abs,
+            })
+    return out
+
+
+# --------------------------------------------------------------------------- events
+def recovery_times(df: pd.DataFrame, events: Any, band: float = 0.1) -> list[dict[str, Any]]:
+    """Peak error after each event and the time to get back into a position band.
+
+    Definitions, for an event at ``t_e``:
+
+    * window ``W = [t_e, t_w)``: ``t_w`` is the next event or the next segment start
+      strictly after ``t_e``, whichever comes first; if neither, ``W`` ends at ``t_last``
+      inclusive. A segment start at ``t_e`` itself does not close ``W`` (events at 40 s
+      and 50 s coincide with reference steps in the paper, and their windows include the
+      step transient);
+    * ``e_inf(t) = max(|e_x|, |e_y|, |e_z|)`` [m] (NaN counts as outside the band);
+    * peaks over ``W``: ``max |e_a|`` per axis (x, y, z [m], psi [rad]), ``max e_inf`` and
+      ``max ||e||_2`` (Euclidean position error) [m], and the time of the ``e_inf`` peak;
+    * recovery time [s] ``= t_{k+1} - t_e`` where ``t_k`` is the last sample of ``W`` with
+      ``e_inf > band``: the error is back inside ``+/- band`` on every axis from then until
+      ``t_w``; ``0.0`` if ``e_inf <= band`` over all of ``W`` (it never left); ``None`` if
+      the last sample of ``W`` is outside (not recovered before the next event or
+      segment change, or the data end). An event after the last row gives ``None``
+      everywhere.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table (``time``, ``reference.*_ref``, ``plant.{x,y,z,psi}``).
+    events : sequence
+        Event list (see :func:`normalise_events`), e.g. ``[(25, "rotors 1, 3 LOE"),
+        (40, "payload drop"), (50, "rotors 2, 4 LOE")]`` or ``[25, 40, 50]``.
+    band : float, default 0.1
+        Half-width [m] of the position band.
+
+    Returns
+    -------
+    list of dict
+        Per event: ``time``, ``label``, ``window_end`` [s], ``peak_abs`` (dict per axis),
+        ``peak_inf``, ``peak_norm`` [m], ``peak_time`` [s, absolute], ``left_band`` (bool),
+        ``recovery_time`` [s or None], ``recovered`` (bool), ``band`` [m].
+    """
+    if not band > 0:
+        raise MetricsError(f"recovery band must be positive, got {band!r} m")
+    ev = normalise_events(events)
+    t = _time(df)
+    tol = _tol(_step_of(t))
+    e = tracking_errors(df)
+    epos = np.column_stack([e[a] for a in POSITION_AXES])
+    einf = np.max(np.abs(epos), axis=1)          # NaN propagates: counts as outside
+    enorm = np.sqrt(np.sum(epos ** 2, axis=1))
+    seg_starts = [float(t[i0]) for i0, _ in _segment_index_ranges(df)[1:]]
+    stops = seg_starts + [te for te, _ in ev]
+    out = []
+    for te, label in ev:
+        row: dict[str, Any] = {"time": te, "label": label, "band": band}
+        i0 = int(np.searchsorted(t, te - tol, side="left"))
+        if i0 >= len(t):
+            row.update({"window_end": None, "peak_abs": {a: None for a in AXES},
+                        "peak_inf": None, "peak_norm": None, "peak_time": None,
+                        "left_band": None, "recovery_time": None, "recovered": False})
+            out.append(row)
+            continue
+        i1 = max(_window_end_index(t, te, stops, tol), i0 + 1)
+        sl = slice(i0, i1)
+        w_inf = einf[sl]
+        row["window_end"] = float(t[i1]) if i1 < len(t) else float(t[-1])
+        row["peak_abs"] = {a: _nanmax(np.abs(e[a][sl])) for a in AXES}
+        row["peak_inf"] = _nanmax(w_inf)
+        row["peak_norm"] = _nanmax(enorm[sl])
+        row["peak_time"] = (float(t[i0 + int(np.nanargmax(w_inf))])
+                            if np.isfinite(row["peak_inf"]) else None)
+        rec = _settling(w_inf, t[sl], te, band)
+        row["left_band"] = bool(np.any(~(w_inf <= band)))
+        row["recovery_time"] = rec
+        row["recovered"] = rec is not None
+        out.append(row)
+    return out
+
+
+# --------------------------------------------------------------------------- effort
+def control_effort(df: pd.DataFrame, h: float | None = None,
+                   columns: Sequence[str] = CONTROL_COLUMNS) -> dict[str, Any]:
+    """Control effort, peak and chattering of the virtual controls, overall and per segment.
+
+    Definitions, for each signal ``u`` (``controller.u1 .. u3`` [N], ``u4`` [N m]) on the
+    rows ``t_0 .. t_N``:
+
+    * ``integral_u2 = h * sum_{k: t_k < t_last} u_k^2`` [N^2 s or N^2 m^2 s]: the
+      zero-order-hold integral of ``u^2 dt`` (exact for piecewise-constant ``u``);
+    * ``peak_abs = max_k |u_k|``;
+    * ``total_variation = sum_{k>=1} |u_k - u_{k-1}|`` (chattering); ``tv_rate`` = it
+      divided by the duration [unit/s].
+
+    Per segment, the integral sums the rows of ``[t_start, t_end)``, and the increment
+    ``|u_k - u_{k-1}|`` is counted in the segment of row ``k`` (so the jump answering a
+    reference step belongs to the new segment); segment values add up to the overall ones.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table with ``time`` and the columns in ``columns``.
+    h : float, optional
+        Communication step [s]; default: the median time step of ``df``.
+    columns : sequence of str, default ``controller.u1 .. u4``
+        Signals to evaluate (keys of the result use the part after the last ``.``).
+
+    Returns
+    -------
+    dict
+        ``{"overall": {name: {"integral_u2", "peak_abs", "total_variation", "tv_rate"}},
+        "segments": [{"t_start", "t_end", name: {...}}, ...], "h": h}``.
+    """
+    t = _time(df)
+    if h is None:
+        h = _step_of(t)
+    h = float(h)
+    if not h > 0:
+        raise MetricsError(f"step h must be positive, got {h!r} s")
+    try:
+        starts = _segment_starts(df)
+        seg_list = segments(df)
+    except MetricsError:                 # no reference columns: overall only
+        starts, seg_list = np.array([0]), [(float(t[0]), float(t[-1]))]
+    durations = [te - ts for ts, te in seg_list]
+    duration = float(t[-1] - t[0])
+    per_seg = [{"t_start": ts, "t_end": te} for ts, te in seg_list]
+    overall = {}
+    for c in columns:
+        name = c.rsplit(".", 1)[-1]
+        u = _col(df, c)
+        w = u * u
+        w[-1] = 0.0                       # the last row's hold interval is beyond the data
+        d = np.empty_like(u)
+        d[0] = 0.0
+        d[1:] = np.abs(np.diff(u))
+        integ = _seg_sum(w, starts) * h
+        peak = _seg_max(np.abs(u), starts)
+        tv = _seg_sum(d, starts)
+        overall[name] = {"integral_u2": float(integ.sum()), "peak_abs": _nanmax(np.abs(u)),
+                         "total_variation": float(tv.sum()),
+                         "tv_rate": float(tv.sum() / duration) if duration > 0 else math.nan}
+        for k, seg in enumerate(per_seg):
+            dur = durations[k]
+            seg[name] = {"integral_u2": float(integ[k]), "peak_abs": float(peak[k]),
+                         "total_variation": float(tv[k]),
+                         "tv_rate": float(tv[k] / dur) if dur > 0 else math.nan}
+    return {"overall": overall, "segments": per_seg, "h": h}
+
+
+def thrust_extremes(df: pd.DataFrame, h: float | None = None) -> dict[str, Any]:
+    """Smallest and largest rotor thrust, effective (injector) and commanded (controller).
+
+    Definitions, per column ``injector.F1 .. F4`` and ``controller.F1_cmd .. F4_cmd`` [N]
+    that is present: ``min``, ``max``, the first times they occur ``t_min``, ``t_max``
+    [s], and ``time_negative = h * #{k: t_k < t_last, F_k < 0}`` [s] (time spent with
+    negative thrust, which a real rotor cannot produce). The group entries ``min`` and
+    ``max`` are taken over the four rotors.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table with ``time`` and some of the thrust columns.
+    h : float, optional
+        Communication step [s]; default: the median time step of ``df``.
+
+    Returns
+    -------
+    dict
+        ``{"effective": {"min", "max", "F1": {...}, ...}, "commanded": {"min", "max",
+        "F1_cmd": {...}, ...}}``; a group without any column is ``None``.
+    """
+    t = _time(df)
+    h = _step_of(t) if h is None else float(h)
+    out: dict[str, Any] = {}
+    for group, cols in (("effective", THRUST_COLUMNS), ("commanded", COMMAND_COLUMNS)):
+        present = [c for c in cols if c in df.columns]
+        if not present:
+            out[group] = None
+            continue
+        g: dict[str, Any] = {}
+        for c in present:
+            f = _col(df, c)
+            lo, hi = _nanmin(f), _nanmax(f)
+            neg = f[:-1] < 0.0
+            g[c.rsplit(".", 1)[-1]] = {
+                "min": lo, "max": hi,
+                "t_min": float(t[int(np.nanargmin(f))]) if np.isfinite(lo) else math.nan,
+                "t_max": float(t[int(np.nanargmax(f))]) if np.isfinite(hi) else math.nan,
+                "time_negative": float(np.count_nonzero(neg) * h),
+            }
+        rotors = list(g.values())
+        g["min"] = _nanmin(np.array([v["min"] for v in rotors]))
+        g["max"] = _nanmax(np.array([v["max"] for v in rotors]))
+        out[group] = g
+    return out
+
+
+def diagnostic_extremes(df: pd.DataFrame) -> dict[str, dict[str, float]]:
+    """Initial, final and extreme values of the controller diagnostics (adaptive states).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table; every column containing ``.diag.`` (e.g. ``controller.diag.eta1_x``)
+        is evaluated.
+
+    Returns
+    -------
+    dict
+        ``{column: {"initial", "final", "min", "max", "max_abs"}}`` in the column's unit;
+        ``final`` is the last finite value.
+    """
+    out = {}
+    for c in df.columns:
+        if DIAG_MARKER not in str(c):
+            continue
+        v = df[c].to_numpy(dtype=float)
+        fin = v[np.isfinite(v)]
+        out[str(c)] = {
+            "initial": float(v[0]) if v.size else math.nan,
+            "final": float(fin[-1]) if fin.size else math.nan,
+            "min": _nanmin(v), "max": _nanmax(v), "max_abs": _nanmax(np.abs(v)),
+        }
+    return out
+
+
+# --------------------------------------------------------------------------- summary
+def to_jsonable(obj: Any) -> Any:
+    """Convert a metrics structure to plain JSON types (NaN and infinities become None).
+
+    Parameters
+    ----------
+    obj : any
+        Nested dicts, lists and tuples of numbers, numpy scalars, bools, strings, None.
+
+    Returns
+    -------
+    any
+        The same structure with ``float``/``int``/``bool``/``str``/``None`` leaves and
+        string keys; ``json.dumps(..., allow_nan=False)`` accepts it.
+    """
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [to_jsonable(v) for v in obj.tolist()]
+    if obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (numbers.Integral,)):
+        return int(obj)
+    if isinstance(obj, numbers.Real):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    raise MetricsError(f"cannot serialise {type(obj).__name__} {obj!r} to JSON")
+
+
+def _data_block(df: pd.DataFrame, t: np.ndarray, h: float) -> dict[str, Any]:
+    cols = [f"plant.{s}" for s in STATE_NAMES if f"plant.{s}" in df.columns]
+    bad = ~np.isfinite(df[cols].to_numpy(dtype=float)).all(axis=1) if cols else np.zeros(0, bool)
+    k = np.flatnonzero(bad)
+    return {"t_start": float(t[0]), "t_end": float(t[-1]), "h": h, "rows": int(t.size),
+            "first_nonfinite_time": float(t[k[0]]) if k.size else None}
+
+
+def summarize(df: pd.DataFrame, events: Any = None, *, h: float | None = None,
+              band: float = 0.1, window: float = 1.0, band_rel: float = 0.02,
+              band_abs: float = 0.1) -> dict[str, Any]:
+    """All metrics of one run as a JSON-serialisable dict.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Result table (see the module docstring). ``time``, ``reference.*_ref`` and
+        ``plant.{x,y,z,psi}`` are required; controls, thrusts and diagnostics are
+        evaluated when present (their entries are ``None`` otherwise).
+    events : optional
+        Event list (see :func:`normalise_events`), e.g. ``[25, 40, 50]``.
+    h : float, optional
+        Communication step [s]; default: the median time step of ``df``.
+    band : float, default 0.1
+        Recovery band [m] (:func:`recovery_times`).
+    window : float, default 1.0
+        End-of-segment window [s] (:func:`end_of_segment_errors`).
+    band_rel, band_abs : float
+        Settling bands of :func:`step_metrics` (fraction of the step; m or rad).
+
+    Returns
+    -------
+    dict
+        Keys: ``data`` (t_start, t_end, h, rows, first_nonfinite_time), ``events`` (the
+        normalised list), ``segments`` (t_start, t_end, reference values), ``headline``
+        (worst end-of-segment errors, worst recovery, all_recovered, rotor thrust range,
+        peak ``|u_i|``), ``end_of_segment`` (window, per segment), ``tracking``, ``steps``,
+        ``recovery``, ``control_effort``, ``thrust``, ``diagnostics``. Leaves are plain
+        floats, ints, bools, strings or None (NaN becomes None).
+    """
+    t = _time(df)
+    h = _step_of(t) if h is None else float(h)
+    ev = normalise_events(events)
+    ref = _references(df)
+    seg_rows = []
+    for (i0, _), (ts, te) in zip(_segment_index_ranges(df), segments(df)):
+        seg_rows.append({"t_start": ts, "t_end": te,
+                         "reference": {a: float(ref[i0, j]) for j, a in enumerate(AXES)}})
+    eos = end_of_segment_errors(df, window)
+    rec = recovery_times(df, ev, band) if ev else []
+    have_u = all(c in df.columns for c in CONTROL_COLUMNS)
+    effort = control_effort(df, h) if have_u else None
+    thrust = thrust_extremes(df, h)
+    rec_times = [r["recovery_time"] for r in rec]
+    headline = {
+        "end_of_segment_pos_max": _nanmax(np.array([r["pos"] for r in eos])),
+        "end_of_segment_psi_max": _nanmax(np.array([r["psi"] for r in eos])),
+        "all_recovered": all(r["recovered"] for r in rec) if rec else None,
+        "recovery_time_max": (max(rec_times) if rec and all(x is not None for x in rec_times)
+                              else None),
+        "event_peak_inf_max": (_nanmax(np.array([np.nan if r["peak_inf"] is None
+                                                 else r["peak_inf"] for r in rec]))
+                               if rec else None),
+        "thrust_effective_min": thrust["effective"]["min"] if thrust["effective"] else None,
+        "thrust_effective_max": thrust["effective"]["max"] if thrust["effective"] else None,
+        "u_peak_abs": ({k: v["peak_abs"] for k, v in effort["overall"].items()}
+                       if effort else None),
+    }
+    summary = {
+        "data": _data_block(df, t, h),
+        "events": [{"time": te, "label": lab} for te, lab in ev],
+        "segments": seg_rows,
+        "headline": headline,
+        "end_of_segment": {"window": window, "segments": eos},
+        "tracking": tracking_metrics(df),
+        "steps": {"band_rel": band_rel, "band_abs": band_abs,
+                  "steps": step_metrics(df, ev, band_rel, band_abs)},
+        "recovery": {"band": band, "events": rec},
+        "control_effort": effort,
+        "thrust": thrust,
+        "diagnostics": diagnostic_extremes(df) or None,
+    }
+    return to_jsonable(summary)
