@@ -193,11 +193,18 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
     print(f"wall time: {summary['wall_time_s']:.1f} s for {summary['steps']} steps "
           f"({summary['us_per_macro_step']:.0f} us per macro step)")
     m = summary.get("metrics", {})
-    eos = m.get("end_of_segment") if isinstance(m, dict) else None
-    if isinstance(eos, list) and eos:
-        worst = {ax: max((s.get(ax) or 0.0) for s in eos) for ax in ("x", "y", "z", "psi")}
-        print("worst end-of-segment |error|: " + ", ".join(
-            f"{ax} {v:.3f} {'rad' if ax == 'psi' else 'm'}" for ax, v in worst.items()))
+    head = m.get("headline") if isinstance(m, dict) else None
+    if isinstance(head, dict):
+        def num(v, fmt):
+            return "n/a" if v is None else format(v, fmt)
+        print(f"worst end-of-segment |error|: position "
+              f"{num(head.get('end_of_segment_pos_max'), '.4f')} m, psi "
+              f"{num(head.get('end_of_segment_psi_max'), '.4f')} rad")
+        if m.get("recovery") and m["recovery"].get("events"):
+            print(f"recovered into the 0.1 m band after every event: "
+                  f"{head.get('all_recovered')} (longest {num(head.get('recovery_time_max'), '.2f')} s)")
+        print(f"effective rotor thrust: min {num(head.get('thrust_effective_min'), '.2f')} N, "
+              f"max {num(head.get('thrust_effective_max'), '.2f')} N")
     tr = m.get("tracking", {}).get("overall") if isinstance(m, dict) else None
     if isinstance(tr, dict):
         print("RMSE: " + ", ".join(f"{ax} {tr[ax]['rmse']:.3f}" for ax in ("x", "y", "z", "psi")

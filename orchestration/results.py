@@ -76,9 +76,17 @@ def event_list(system: System) -> list[tuple[float, str]]:
 
     labels: dict[float, list[str]] = {}
     for e in parse_events(sc.get("events", []), sc.get("seed", 0)):
-        lab = f"{e['target']} {e['action']} {e['value']:g}"
-        labels.setdefault(e["time"], []).append(lab)
-    return [(t, "; ".join(v)) for t, v in sorted(labels.items())]
+        tg, a, v = e["target"], e["action"], e["value"]
+        if tg.startswith("rotor"):
+            lab = f"R{tg[-1]} -{100 * v:.0f}%" if a == "loss" else f"R{tg[-1]} bias {v:+g} N"
+        elif tg == "mass":
+            lab = f"m = {v:g} kg" if a == "set" else f"m {v:+g} kg"
+        else:
+            lab = "disturbance"
+        group = labels.setdefault(e["time"], [])
+        if lab not in group:
+            group.append(lab)
+    return [(t, ", ".join(v)) for t, v in sorted(labels.items())]
 
 
 def write_summary(result: RunResult, system: System, out_dir: Path,
@@ -99,7 +107,7 @@ def write_summary(result: RunResult, system: System, out_dir: Path,
         "us_per_macro_step": 1e6 * result.wall_time / max(result.steps, 1),
     }
     try:
-        summary["metrics"] = metrics.summarize(df, [t for t, _ in events])
+        summary["metrics"] = metrics.summarize(df, events)
     except Exception as e:  # metrics must never lose a run's data
         summary["metrics"] = {"error": f"{type(e).__name__}: {e}"}
     summary["configuration"] = system.to_dict()

@@ -208,12 +208,19 @@ class FmuUnit:
                 pass
 
     def unload(self) -> None:
-        """Unload the shared library and remove this unit's own extraction folder."""
+        """Unload the shared library and remove this unit's own extraction folder.
+
+        A pythonfmu FMU's library is never unloaded: Python objects it created live on
+        in the shared interpreter, and collecting them after ``dlclose`` crashes the
+        process. Its extraction folder can still be removed (the library stays mapped).
+        """
         if self.slave is not None:
-            try:
-                self.slave.freeLibrary()
-            except Exception:
-                pass
+            pythonfmu = Path(self.unzip_dir, "resources", "slavemodule.txt").exists()
+            if not pythonfmu:
+                try:
+                    self.slave.freeLibrary()
+                except Exception:
+                    pass
             self.slave = None
         if self._own_dir:
             shutil.rmtree(self.unzip_dir, ignore_errors=True)

@@ -60,3 +60,26 @@ def test_fmu_ships_uniquely_named_modules(fmu_dir):
 
 def test_registry_roles():
     assert {FMUS[m].role for m in MODELS} >= {"plant", "injector", "reference", "controller"}
+
+
+def test_many_instantiations_in_one_process(fmu_dir):
+    """Regression: pythonfmu 0.7 releases a reference to the slave module's namespace at
+    every instantiation; without the pin in the generated entry module the namespace is
+    freed after a few instances and the process crashes."""
+    import gc
+    import sys
+
+    from orchestration.units import FmuUnit
+
+    for i in range(30):
+        u = FmuUnit(f"ref{i}", fmu_dir / "Reference.fmu")
+        u.instantiate()
+        u.initialize(0.0, 1.0)
+        assert u.get_outputs() == [6.0, 6.0, 6.0, 0.5]
+        u.terminate()
+        u.free()
+        u.unload()
+        gc.collect()
+    with zipfile.ZipFile(fmu_dir / "Reference.fmu") as z:
+        mod = z.read("resources/slavemodule.txt").decode()
+    assert sys.getrefcount(sys.modules[mod].__dict__) > 1000

@@ -18,3 +18,8 @@ class Clock(Fmi2Slave):
     def do_step(self, current_time, step_size):
         self.t = current_time + step_size
         return True
+
+
+# pythonfmu 0.7.0's binary drops one reference to this namespace per fmi2Instantiate;
+# pin it (see orchestration/build.py, ENTRY_TEMPLATE).
+_PIN_NAMESPACE = [globals()] * 100_000

@@ -18,3 +18,8 @@ class Pass(Fmi2Slave):
         if self.u < -1.0:
             raise ValueError(f"mock failure: u = {self.u} < -1 at t = {current_time}")
         return True
+
+
+# pythonfmu 0.7.0's binary drops one reference to this namespace per fmi2Instantiate;
+# pin it (see orchestration/build.py, ENTRY_TEMPLATE).
+_PIN_NAMESPACE = [globals()] * 100_000
