@@ -24,6 +24,6 @@ class FmuCallError(UavCosimError):
         self.status = status
         self.messages = list(messages or [])
         label = {1: "warning", 2: "discard", 3: "error", 4: "fatal"}.get(status, str(status))
-        detail = " | ".join(m.strip() for m in self.messages if m.strip())
+        detail = " | ".join(" ".join(m.split()) for m in self.messages if m.strip())
         super().__init__(f"instance {instance!r}: {function} failed ({label}) at t={time:.6g} s"
                          + (f": {detail}" if detail else ""))

@@ -11,6 +11,7 @@ the benchmark and quick studies, the same component code without FMI:
 from __future__ import annotations
 
 import ctypes
+import itertools
 import math
 import shutil
 from collections import deque
@@ -18,6 +19,28 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .errors import FmuCallError, UavCosimError
+
+
+# fmpy's logger proxy keeps ONE Python logger for the whole process, so every instance
+# logs through the same function; messages are routed back to their unit by the
+# componentEnvironment token each unit registers.
+_ROUTES: dict[int, deque] = {}
+_TOKENS = itertools.count(1)
+_LOGGER = None
+
+
+def _route(env, instance_name, status, category, message):
+    text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+    target = _ROUTES.get(env or 0)
+    if target is not None:
+        target.append(text)
+
+
+def _logger_callback(logger_type):
+    global _LOGGER
+    if _LOGGER is None:
+        _LOGGER = logger_type(_route)
+    return _LOGGER
 
 
 class FmuUnit:
@@ -74,9 +97,6 @@ class FmuUnit:
         return deps
 
     # -- FMI calls ----------------------------------------------------------------------
-    def _log(self, component, instance_name, status, category, message):
-        text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-        self.messages.append(text)
 
     def _fail(self, function: str, status: int):
         raise FmuCallError(self.name, function, self.t, status, list(self.messages)[-20:])
@@ -92,9 +112,12 @@ class FmuUnit:
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=self.name)
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._log)
+        cb.logger = _logger_callback(fmi2CallbackLoggerTYPE)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._token = next(_TOKENS)
+        _ROUTES[self._token] = self.messages
+        cb.componentEnvironment = ctypes.c_void_p(self._token)
         try:
             from fmpy.logging import addLoggerProxy
             addLoggerProxy(ctypes.byref(cb))
@@ -222,6 +245,7 @@ class FmuUnit:
                 except Exception:
                     pass
             self.slave = None
+        _ROUTES.pop(getattr(self, "_token", None), None)
         if self._own_dir:
             shutil.rmtree(self.unzip_dir, ignore_errors=True)
 

@@ -108,3 +108,84 @@ def test_results_stream_to_disk_in_chunks(mock_fmus, tmp_path):
 def test_record_every_decimates_but_keeps_the_last_row(mock_fmus):
     r = simulate(chain(mock_fmus, "gauss-seidel", step=0.1, stop=1.0), record_every=3)
     assert np.allclose(r.data["time"], [0.0, 0.3, 0.6, 0.9, 1.0])
+
+
+def test_fmus_are_terminated_and_freed_also_on_error(mock_fmus, monkeypatch):
+    from orchestration import units as U
+
+    calls = []
+    for name in ("terminate", "free", "unload"):
+        orig = getattr(U.FmuUnit, name)
+
+        def wrapped(self, _orig=orig, _name=name):
+            calls.append((_name, self.name))
+            return _orig(self)
+        monkeypatch.setattr(U.FmuUnit, name, wrapped)
+    orig_init = U.FmuUnit.initialize
+
+    def init_bad(self, t0, stop):
+        orig_init(self, t0, stop)
+        if self.name == "p1":
+            self.input_setter([0])([-5.0])
+    monkeypatch.setattr(U.FmuUnit, "initialize", init_bad)
+    s = chain(mock_fmus, "jacobi", n_links=2)   # jacobi: p1's bad value reaches p2 at tick 0
+    r = simulate(s)
+    assert r.outcome.status == "error" and "'p2'" in r.outcome.reason
+    assert "mock failure: u = -5.0" in r.outcome.reason
+    for inst in ("clock", "p1", "p2"):
+        for name in ("terminate", "free", "unload"):
+            assert (name, inst) in calls
+    # every instance freed before any library is unloaded
+    last_free = max(i for i, c in enumerate(calls) if c[0] == "free")
+    first_unload = min(i for i, c in enumerate(calls) if c[0] == "unload")
+    assert last_free < first_unload
+
+
+def test_nan_in_a_signal_ends_the_run_with_a_named_outcome(tmp_path):
+    from dataclasses import dataclass
+
+    from components.common.component import Component, param
+
+    @dataclass(frozen=True)
+    class P:
+        t_nan: float = param(0.5, "s", "when the output turns NaN")
+
+    class Source(Component):
+        OUTPUTS = ("y",)
+        Params = P
+
+        def evaluate(self, t, u):
+            return [float("nan") if t >= self.p.t_nan - 1e-12 else t]
+
+        def advance(self, t, h, u):
+            pass
+
+    s = System("nan", {"src": Instance("src", component=Source)}, [], step=0.1, stop_time=2.0)
+    r = simulate(s, csv_path=tmp_path / "ts.csv")
+    assert r.outcome.status == "crashed"
+    assert r.outcome.time == pytest.approx(0.5)
+    assert "non-finite value in src.y" in r.outcome.reason
+    df = pd.read_csv(tmp_path / "ts.csv")
+    assert len(df) == 6 and np.isnan(df["src.y"].iloc[-1])   # rows up to the NaN kept
+
+
+def test_type_mismatch_is_refused():
+    s = System("types", {"a": Instance("a"), "b": Instance("b")},
+               [Connection("a", "flag", "b", "u")], step=0.1, stop_time=1.0)
+    described = {"a": {"flag": {"causality": "output", "type": "Boolean", "unit": None}},
+                 "b": {"u": {"causality": "input", "type": "Real", "unit": None}}}
+    with pytest.raises(SystemFileError, match=r"a\.flag -> b\.u.*type mismatch: Boolean -> Real"):
+        s.check_ports(described)
+
+
+@pytest.mark.integration
+def test_fmus_and_in_process_components_give_identical_flights(fmu_dir):
+    """The FMI layer adds nothing: the same components in-process fly bit-identically."""
+    from orchestration.build import in_process
+    from orchestration.scenario import get_scenario, standard_system
+
+    s = standard_system(fmu_dir / "PID.fmu", fmu_dir, get_scenario("paper"), stop_time=5.0)
+    a = simulate(s).data
+    b = simulate(in_process(s)).data
+    assert list(a.columns) == list(b.columns)
+    assert np.array_equal(a.to_numpy(), b.to_numpy())

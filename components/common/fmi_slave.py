@@ -20,6 +20,14 @@ from .component import Component, flat_parameters, params_from_flat
 
 PROJECT_VERSION = "0.1.0"
 
+# pythonfmu 0.7.0's binary leaks each slave instance at fmi2FreeInstance and later
+# releases references it does not own (a stale instance's log queue, the entry module's
+# namespace): once such an object is freed, the next garbage collection crashes the host.
+# Pinning every instance (and its log queue) with many references makes those
+# stray releases harmless. The instances were leaked by pythonfmu anyway.
+_KEEP_ALIVE: list = []
+_XSD_SPECIAL = {"nan": "NaN", "inf": "INF", "-inf": "-INF"}
+
 
 class ComponentSlave(Fmi2Slave):
     """Base class of every FMU slave of the project (set ``component_cls``)."""
@@ -32,6 +40,8 @@ class ComponentSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        _KEEP_ALIVE.extend([self] * 100)
+        self._log_queue_pins = [self.log_queue] * 1000
         cls = self.component_cls
         self.modelName = type(self).__name__
         self._units: dict[str, str] = {}
@@ -130,6 +140,8 @@ class ComponentSlave(Fmi2Slave):
             real = sv.find("Real")
             if real is not None and self._units.get(name):
                 real.set("unit", self._units[name])
+            if real is not None and real.get("start") in _XSD_SPECIAL:
+                real.set("start", _XSD_SPECIAL[real.get("start")])  # xs:double spelling
         units = sorted({u for n, u in self._units.items() if u and n in index})
         if units:
             ud = Element("UnitDefinitions")

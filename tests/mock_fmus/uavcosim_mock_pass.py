@@ -7,6 +7,8 @@ class Pass(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        _KEEP_ALIVE.extend([self] * 100)  # pythonfmu 0.7 workaround, see components/common/fmi_slave.py
+        self._log_queue_pins = [self.log_queue] * 1000
         self.u = 0.0
         self.register_variable(Real("u", causality=Fmi2Causality.input,
                                     variability=Fmi2Variability.continuous, start=0.0))
@@ -23,3 +25,4 @@ class Pass(Fmi2Slave):
 # pythonfmu 0.7.0's binary drops one reference to this namespace per fmi2Instantiate;
 # pin it (see orchestration/build.py, ENTRY_TEMPLATE).
 _PIN_NAMESPACE = [globals()] * 100_000
+_KEEP_ALIVE: list = []

@@ -1,0 +1,414 @@
+"""QANFTC: the adaptive RBF-NN fault-tolerant controller of the paper, section IV.
+
+The law, per channel ``j`` in the paper's order ``(z, phi, theta, psi, x, y)``:
+
+* tracking error ``e_j`` (eq. 13) and filtered error ``s_j = de_j + c_j e_j`` (eq. 14);
+* control (eq. 15): ``u_a = G(X) [-F_hat - eta_hat T(s) - K E(s)]`` with
+  ``G = diag(1/g_z, 1, 1, 1, 1/u_a1, 1/u_a1)``, ``g_z = cos(phi) cos(theta)``,
+  ``T(s) = (e^{4s} - 1)/(e^{4s} + 1) = tanh(2 s)`` and ``E(s) = s/(e^{4s} + 1)``;
+* RBF network (eq. 17, 18), one per channel: ``F_hat_j = W_j . h_j(x_ej)``,
+  ``x_ej = [e_j, de_j]``, ``h_ji = exp(-|x_ej - lambda_i|^2 / (2 beta_i^2))``;
+* update laws (eq. 16, 19), integrated from zero as controller states:
+  ``dW_j/dt = h_j s_j / gamma_j``, ``d(eta1_j)/dt = |s_j| / gamma_eta_j``,
+  ``d(eps_j)/dt = s_j / gamma_eps_j``; ``eta_j = eta1_j + eta2_j``, ``eta2_j = rho_j |eps_j|``.
+
+The outputs of the bracket are in the units of ``M`` times an acceleration (eq. 21,
+``M = diag(m, 1/b1, 1/b2, 1/b3, m, m)``): ``u1`` [N] (total thrust), ``u2 = F1 - F3`` and
+``u3 = F4 - F2`` [N] (thrust differences, see ``components.common.airframe``), ``u4`` [N m],
+and the x/y brackets are forces [N] which ``1/u_a1`` turns into the unit-thrust direction
+``(u_x, u_y)`` of eq. (11). That direction is turned into the roll and pitch references by
+``tilt_from_virtual``; their rates come from a ``FilteredDerivative``. Rotor thrusts follow
+from eq. (3) inverted (``allocate``).
+
+Two configurations (parameter ``configuration``):
+
+* ``"paper"``: the most literal defensible reading (Table 2 gains, one-sided ``E(s)``,
+  ``T(s) = tanh(2 s)``, no additions);
+* ``"robust"`` (default): the paper's law plus three departures, each one parameter:
+  ``c_xy`` (outer-loop gain ``c_x = c_y``, time-scale separation, default 1 1/s),
+  ``kappa`` (a boundary layer scaled to the switching gain,
+  ``T_j(s) = tanh(s / Phi_j)``, ``Phi_j = max(1/2, eta_j bhat_j / (kappa c_j))``,
+  default 4) and ``u1_floor_frac`` (in ``G = 1/u_a1`` of the x, y rows, ``u_a1`` is not
+  taken below ``u1_floor_frac * m g``, default 1: the tilt is computed with at least the
+  nominal hover thrust). A fourth departure, ``prefilter_omega`` (a critically damped
+  second-order reference prefilter), is available but off in both configurations.
+
+A departure parameter whose value is NaN means "as the configuration says"; any other value
+overrides the configuration (``0`` switches that departure off). See ``docs/qanftc.md``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from ..common.airframe import Airframe, allocate
+from ..common.component import param
+from .contract import ControllerComponent, FilteredDerivative, tilt_from_virtual
+
+CHANNELS = ("z", "phi", "theta", "psi", "x", "y")
+"""Channel order of the paper's vectors ``s``, ``u_a`` and Table 2 (eq. 14, 15)."""
+Z, PHI, THETA, PSI, X, Y = range(6)
+NEURONS = ("1", "2", "3", "4", "5")
+CONFIGURATIONS = ("robust", "paper")
+_NAN = float("nan")
+_AF = Airframe()
+
+# The value each departure takes in each configuration (NaN in the parameter: use these).
+# The value that switches a departure off (the paper's law) is the "paper" entry.
+DEPARTURE_DEFAULTS = {
+    "robust": {"c_xy": 1.0, "kappa": 4.0, "u1_floor_frac": 1.0, "prefilter_omega": 0.0},
+    "paper": {"c_xy": 0.0, "kappa": 0.0, "u1_floor_frac": 0.0, "prefilter_omega": 0.0},
+}
+DEPARTURES = tuple(DEPARTURE_DEFAULTS["robust"])
+U1_GUARD = 1e-3
+"""Smallest divisor [N] in ``G = 1/u_a1`` (both configurations): only the direction of
+``(u_x, u_y)`` matters once the tilt limit is active, so this is a pure division guard."""
+PHI_MIN = 0.5
+"""Smallest boundary-layer width [channel s units]: ``tanh(s/0.5)`` is the paper's T(s)."""
+
+CHANNEL_S_UNITS = ("m/s", "rad/s", "rad/s", "rad/s", "m/s", "m/s")
+CHANNEL_U_UNITS = ("N", "N", "N", "N.m", "N", "N")
+
+
+@dataclass(frozen=True)
+class QANFTCParams:
+    """QANFTC parameters: Table 2 gains per channel, RBF shape, nominal Table 1 values.
+
+    Per-channel tuples are ordered ``(z, phi, theta, psi, x, y)`` and become the scalar FMU
+    parameters ``c_z, c_phi, ...``. The centres are called ``lam`` because ``lambda`` is a
+    Python keyword (FMU names ``lam_1 .. lam_5``).
+    """
+
+    configuration: str = param("robust", "", "'robust' (paper law + departures) or 'paper' (literal)")
+    K: tuple = param((5.0,) * 6, "", "gain K_j of the E(s) term, eq. (15), Table 2", names=CHANNELS)
+    c: tuple = param((5.0,) * 6, "1/s", "filtered-error gain c_j, eq. (14), Table 2", names=CHANNELS)
+    rho: tuple = param((2.5,) * 6, "", "eta2 = rho |eps_hat|, eq. (16), Table 2 (rho > 1)",
+                       names=CHANNELS)
+    gamma: tuple = param((0.35,) * 6, "", "Gamma of the RBF weight law dW/dt = h s / gamma, "
+                         "eq. (19), Table 2", names=CHANNELS)
+    gamma_eta: tuple = param((0.035,) * 6, "", "Gamma_eta of d(eta1)/dt = |s| / gamma_eta, "
+                             "eq. (16), Table 2", names=CHANNELS)
+    gamma_eps: tuple = param((0.035,) * 6, "", "Gamma_eps of d(eps)/dt = s / gamma_eps, "
+                             "eq. (16), Table 2", names=CHANNELS)
+    lam: tuple = param((0.1,) * 5, "", "RBF centre lambda_i (both inputs [e, de]), eq. (18), "
+                       "Table 2", names=NEURONS)
+    beta: tuple = param((0.5,) * 5, "", "RBF width beta_i, eq. (18), Table 2", names=NEURONS)
+    # Nominal airframe (Table 1): the law itself is model-free; these enter only the
+    # allocation (b, k), the robust boundary layer's input gains (m, l, Ix, Iy, Iz, C) and
+    # the robust thrust floor (m, g).
+    m: float = param(_AF.m, "kg", "nominal mass (Table 1; the controller never sees the payload drop)")
+    l: float = param(_AF.l, "m", "nominal arm length (Table 1)")
+    Ix: float = param(_AF.Ix, "kg.m2", "nominal inertia about e_x (Table 1)")
+    Iy: float = param(_AF.Iy, "kg.m2", "nominal inertia about e_y (Table 1)")
+    Iz: float = param(_AF.Iz, "kg.m2", "nominal inertia about e_z (Table 1)")
+    C: float = param(_AF.C, "1", "nominal yaw torque coefficient (Table 1)")
+    g: float = param(_AF.g, "m/s2", "gravity (Table 1; scales the robust thrust floor only)")
+    b: float = param(_AF.b, "N.s2", "nominal thrust coefficient, allocation eq. (3)")
+    k: float = param(_AF.k, "N.m.s2", "nominal drag-torque coefficient, allocation eq. (3)")
+    # Needed by any implementation (the paper gives no value): same in both configurations.
+    max_tilt: float = param(math.radians(30.0), "rad",
+                            "direction-preserving tilt limit on (u_x, u_y) (not in the paper)")
+    tau_d: float = param(0.02, "s", "time constant of the filtered derivative of phi_ref, theta_ref "
+                          "(not in the paper; 0.05 s costs the x/y loop its phase margin after the payload drop)")
+    gz_floor: float = param(0.1, "", "lower bound of g_z = cos(phi)cos(theta) in G (not in the paper)")
+    # Departures (NaN: as the configuration says; 0: off, i.e. the paper's law).
+    c_xy: float = param(_NAN, "1/s", "departure: outer-loop gain replacing c_x and c_y "
+                        "(NaN: robust 1, paper c_x/c_y; 0: use c_x, c_y)")
+    kappa: float = param(_NAN, "", "departure: boundary layer Phi_j = max(0.5, eta_j bhat_j/(kappa c_j)) "
+                         "(NaN: robust 4, paper off; 0: off)")
+    u1_floor_frac: float = param(_NAN, "", "departure: lower bound of u_a1 in G = 1/u_a1 (x, y rows) "
+                                 "as a fraction of the nominal weight m g (NaN: robust 1, paper 0)")
+    prefilter_omega: float = param(_NAN, "rad/s", "departure: natural frequency of a critically "
+                                   "damped reference prefilter (NaN: off in both; 0: off)")
+
+    def __post_init__(self):
+        if self.configuration not in CONFIGURATIONS:
+            raise ValueError(f"QANFTC parameter 'configuration': {self.configuration!r} is not one "
+                             f"of {CONFIGURATIONS}")
+        for name in ("K", "c", "rho", "gamma", "gamma_eta", "gamma_eps"):
+            v = getattr(self, name)
+            if len(v) != 6:
+                raise ValueError(f"QANFTC parameter {name!r} needs 6 values {CHANNELS}, got {v!r}")
+        for name in ("c", "gamma", "gamma_eta", "gamma_eps"):
+            for ch, v in zip(CHANNELS, getattr(self, name)):
+                if not v > 0.0:
+                    raise ValueError(f"QANFTC parameter '{name}_{ch}' must be > 0, got {v!r}")
+        if len(self.lam) != len(self.beta) or not all(b > 0.0 for b in self.beta):
+            raise ValueError("QANFTC parameters 'lam' and 'beta' need equal lengths and beta_i > 0")
+        for name in DEPARTURES:
+            v = getattr(self, name)
+            if not (math.isnan(v) or v >= 0.0):
+                raise ValueError(f"QANFTC parameter {name!r} must be NaN or >= 0, got {v!r}")
+
+    def departure(self, name: str) -> float:
+        """The value in force of departure ``name`` (NaN resolved by the configuration)."""
+        v = getattr(self, name)
+        return DEPARTURE_DEFAULTS[self.configuration][name] if math.isnan(v) else float(v)
+
+    def effective_c(self) -> tuple:
+        """Filtered-error gains in force, ``c`` with ``c_x = c_y = c_xy`` if that is on [1/s]."""
+        cxy = self.departure("c_xy")
+        if cxy > 0.0:
+            return tuple(self.c[:4]) + (cxy, cxy)
+        return tuple(self.c)
+
+    def input_gains(self) -> tuple:
+        """Nominal input gains ``bhat_j`` of the bracket of eq. (15), from eq. (21) ``M^-1``.
+
+        ``(1/m, l/Ix, l/Iy, C/Iz, 1/m, 1/m)``, units 1/kg or 1/(kg m) as the channel needs.
+        """
+        return (1.0 / self.m, self.l / self.Ix, self.l / self.Iy, self.C / self.Iz,
+                1.0 / self.m, 1.0 / self.m)
+
+
+def T_switch(s: float) -> float:
+    """Smooth switching function of eq. (15): ``T(s) = (e^{4s} - 1)/(e^{4s} + 1)``.
+
+    Evaluated as ``tanh(2 s)`` (identical, and free of overflow). Dimensionless.
+    """
+    return math.tanh(2.0 * s)
+
+
+def E_oneside(s: float) -> float:
+    """One-sided gain function of eq. (15): ``E(s) = s / (e^{4s} + 1)`` [units of s].
+
+    ``E(s) -> s`` for ``s -> -inf``, ``E(0) = 0`` with slope 1/2, ``E(s) -> 0`` for
+    ``s -> +inf``. Written with ``e^{-4s}`` for ``s > 0`` so that it cannot overflow.
+    """
+    if s > 0.0:
+        a = math.exp(-4.0 * s)
+        return s * a / (1.0 + a)
+    return s / (math.exp(4.0 * s) + 1.0)
+
+
+def rbf_activations(e: float, de: float, lam: Sequence[float], beta: Sequence[float]) -> list:
+    """Gaussian activations of eq. (18) for the input ``x_e = [e, de]`` (eq. 17).
+
+    Each centre ``lambda_i`` is a scalar of Table 2 and is read as the point
+    ``[lambda_i, lambda_i]`` of the 2-D input space; ``beta_i`` is the width.
+
+    Returns
+    -------
+    list of float, shape (m,)
+        ``h_i = exp(-((e - lambda_i)^2 + (de - lambda_i)^2) / (2 beta_i^2))``.
+    """
+    # products, not ** 2: a diverging state gives inf -> h = 0 instead of OverflowError
+    return [math.exp(-((e - li) * (e - li) + (de - li) * (de - li)) / (2.0 * bi * bi))
+            for li, bi in zip(lam, beta)]
+
+
+def boundary_width(eta: float, bhat: float, kappa: float, c: float) -> float:
+    """Boundary-layer width of the robust ``T_j(s) = tanh(s / Phi_j)`` (departure ``kappa``).
+
+    ``Phi_j = max(1/2, eta_j bhat_j / (kappa c_j))`` (Slotine and Li 1991, sec. 7.2, the
+    ``Phi = k / lambda`` balance): the linear gain ``eta bhat / Phi`` of the switching term
+    is capped at ``kappa c_j``; with ``kappa = 0`` this returns 1/2, the paper's ``tanh(2 s)``.
+    """
+    if kappa > 0.0:
+        w = eta * bhat / (kappa * c)
+        return w if w > PHI_MIN else PHI_MIN
+    return PHI_MIN
+
+
+def critically_damped_step(r: float, y: float, v: float, omega: float, h: float) -> tuple:
+    """Exact step of the prefilter ``y'' = omega^2 (r - y) - 2 omega y'`` with ``r`` held.
+
+    Returns the position and rate ``(y, v)`` after ``h`` [s]: with ``e = y - r``,
+    ``e(t) = (e0 + (v0 + omega e0) t) exp(-omega t)`` and
+    ``v(t) = (v0 - omega (v0 + omega e0) t) exp(-omega t)``.
+    """
+    e0 = y - r
+    bb = v + omega * e0
+    a = math.exp(-omega * h)
+    return r + (e0 + bb * h) * a, (v - omega * bb * h) * a
+
+
+class QANFTC(ControllerComponent):
+    """The QANFTC law of eq. (13)-(19) as a pure component (see the module docstring).
+
+    States: per channel the RBF weights ``W_j`` (5), ``eta1_j`` and ``eps_j`` (eq. 16, 19),
+    all zero at ``t0``; the filtered-derivative states of ``phi_ref`` and ``theta_ref``; the
+    optional reference prefilter. The filters start at their first input (zero initial rate),
+    taken at the first ``advance``.
+    """
+
+    Params = QANFTCParams
+    DIAGNOSTICS = (tuple(f"s_{c}" for c in CHANNELS) + tuple(f"eta1_{c}" for c in CHANNELS)
+                   + tuple(f"eps_{c}" for c in CHANNELS) + tuple(f"eta_{c}" for c in CHANNELS)
+                   + tuple(f"W_norm_{c}" for c in CHANNELS) + tuple(f"Fhat_{c}" for c in CHANNELS)
+                   + tuple(f"Phi_{c}" for c in CHANNELS)
+                   + ("u_x", "u_y", "x_ref_f", "y_ref_f", "z_ref_f", "psi_ref_f"))
+    DIAG_UNITS = dict(
+        [(f"s_{c}", u) for c, u in zip(CHANNELS, CHANNEL_S_UNITS)]
+        + [(f"{n}_{c}", u) for n in ("eta1", "eps", "eta", "Fhat")
+           for c, u in zip(CHANNELS, CHANNEL_U_UNITS)]
+        + [(f"W_norm_{c}", u) for c, u in zip(CHANNELS, CHANNEL_U_UNITS)]
+        + [(f"Phi_{c}", u) for c, u in zip(CHANNELS, CHANNEL_S_UNITS)]
+        + [("u_x", ""), ("u_y", ""), ("x_ref_f", "m"), ("y_ref_f", "m"), ("z_ref_f", "m"),
+           ("psi_ref_f", "rad")])
+    DIAG_DESCRIPTIONS = dict(
+        [(f"diag.s_{c}", f"filtered error s_{c}, eq. (14)") for c in CHANNELS]
+        + [(f"diag.eta1_{c}", f"adaptive eta1_{c}, eq. (16)") for c in CHANNELS]
+        + [(f"diag.eps_{c}", f"NN-error estimate eps_{c}, eq. (16)") for c in CHANNELS]
+        + [(f"diag.eta_{c}", f"switching gain eta1 + rho|eps| ({c}), eq. (16)") for c in CHANNELS]
+        + [(f"diag.W_norm_{c}", f"Euclidean norm of the RBF weights ({c}), eq. (19)") for c in CHANNELS]
+        + [(f"diag.Fhat_{c}", f"RBF output F_hat_{c}, eq. (17)") for c in CHANNELS]
+        + [(f"diag.Phi_{c}", f"boundary-layer width of T_{c} (0.5: paper)") for c in CHANNELS]
+        + [("diag.u_x", "virtual control u_x (unit-thrust direction), eq. (11), (15)"),
+           ("diag.u_y", "virtual control u_y, eq. (11), (15)"),
+           ("diag.x_ref_f", "x reference after the optional prefilter"),
+           ("diag.y_ref_f", "y reference after the optional prefilter"),
+           ("diag.z_ref_f", "z reference after the optional prefilter"),
+           ("diag.psi_ref_f", "psi reference after the optional prefilter")])
+
+    def __init__(self, params: QANFTCParams | None = None, t0: float = 0.0):
+        super().__init__(params, t0)
+        p = self.p
+        self.K = tuple(float(v) for v in p.K)
+        self.c = tuple(float(v) for v in p.effective_c())
+        self.rho = tuple(float(v) for v in p.rho)
+        self.rate_w = tuple(1.0 / v for v in p.gamma)        # learning rates 1/Gamma (eq. 19)
+        self.rate_eta = tuple(1.0 / v for v in p.gamma_eta)  # 1/Gamma_eta (eq. 16)
+        self.rate_eps = tuple(1.0 / v for v in p.gamma_eps)  # 1/Gamma_eps (eq. 16)
+        self.lam = tuple(float(v) for v in p.lam)
+        self.beta = tuple(float(v) for v in p.beta)
+        self.bhat = p.input_gains()
+        self.kappa = p.departure("kappa")
+        self.omega_f = p.departure("prefilter_omega")
+        self.u1_floor = max(U1_GUARD, p.departure("u1_floor_frac") * p.m * p.g)
+        self.af = Airframe(m=p.m, l=p.l, Ix=p.Ix, Iy=p.Iy, Iz=p.Iz, C=p.C, b=p.b, k=p.k)
+        n = len(self.lam)
+        self.W = [[0.0] * n for _ in CHANNELS]
+        self.eta1 = [0.0] * 6
+        self.eps = [0.0] * 6
+        self.filt_phi = FilteredDerivative(p.tau_d)
+        self.filt_theta = FilteredDerivative(p.tau_d)
+        self.pref = [[0.0, 0.0] for _ in range(4)]  # (value, rate) of x, y, z, psi refs
+        self.started = False
+        self._cache_key = None
+        self._cache = None
+
+    # ------------------------------------------------------------------ law
+    def _references(self, u: Sequence[float]) -> list:
+        """References ``(value, rate)`` of x, y, z, psi: raw set-points (rate 0) or prefiltered.
+
+        Before the first ``advance`` the prefilter state is read as the measured position
+        and velocity (it is set to that at the first ``advance``), so ``evaluate`` needs no
+        state change.
+        """
+        if not self.omega_f > 0.0:
+            return [(u[12], 0.0), (u[13], 0.0), (u[14], 0.0), (u[15], 0.0)]
+        if not self.started:
+            return [(u[0], u[3]), (u[1], u[4]), (u[2], u[5]), (u[8], u[11])]
+        return [(a, b) for a, b in self.pref]
+
+    def _channel(self, j: int, e: float, de: float):
+        """Filtered error (eq. 14) and the bracket of eq. (15) for channel ``j``.
+
+        Returns ``(s, bracket, h, Fhat, eta, Phi)``; ``bracket = -Fhat - eta T(s) - K E(s)``
+        in the channel's input units (N, N, N, N m, N, N).
+        """
+        s = de + self.c[j] * e
+        h = rbf_activations(e, de, self.lam, self.beta)
+        Wj = self.W[j]
+        fhat = 0.0
+        for wi, hi in zip(Wj, h):
+            fhat += wi * hi
+        eps = self.eps[j]
+        eta = self.eta1[j] + self.rho[j] * (eps if eps >= 0.0 else -eps)
+        phi_w = boundary_width(eta, self.bhat[j], self.kappa, self.c[j])
+        bracket = -fhat - eta * math.tanh(s / phi_w) - self.K[j] * E_oneside(s)
+        return s, bracket, h, fhat, eta, phi_w
+
+    def _compute(self, u: Sequence[float]):
+        """Everything the law computes at one sample: outputs and the update-law inputs."""
+        key = tuple(u)
+        if key == self._cache_key:
+            return self._cache
+        if len(key) != 16:
+            raise ValueError(f"QANFTC expects 16 inputs {self.INPUTS}, got {len(key)}")
+        x, y, z, vx, vy, vz, phi, theta, psi, p, q, r = key[:12]
+        refs = self._references(key)
+        (xr, dxr), (yr, dyr), (zr, dzr), (psr, dpsr) = refs
+        pp = self.p
+        chans = [None] * 6
+        # altitude, eq. (15) first row: u_a1 = bracket / g_z
+        chans[Z] = self._channel(Z, z - zr, vz - dzr)
+        gz = math.cos(phi) * math.cos(theta)
+        u1 = chans[Z][1] / (gz if gz > pp.gz_floor else pp.gz_floor)
+        # x, y virtual controls, eq. (15) last rows: u_x = bracket / u_a1
+        chans[X] = self._channel(X, x - xr, vx - dxr)
+        chans[Y] = self._channel(Y, y - yr, vy - dyr)
+        den = u1 if u1 > self.u1_floor else self.u1_floor
+        ux = chans[X][1] / den
+        uy = chans[Y][1] / den
+        phi_d, theta_d = tilt_from_virtual(ux, uy, psi, pp.max_tilt)
+        if self.started:
+            dphi_d = self.filt_phi.rate(phi_d)
+            dtheta_d = self.filt_theta.rate(theta_d)
+        else:
+            dphi_d = dtheta_d = 0.0
+        # attitude, eq. (15) rows 2-4 (G = 1)
+        chans[PHI] = self._channel(PHI, phi - phi_d, p - dphi_d)
+        chans[THETA] = self._channel(THETA, theta - theta_d, q - dtheta_d)
+        epsi = math.remainder(psi - psr, math.tau)
+        chans[PSI] = self._channel(PSI, epsi, r - dpsr)
+        u2, u3, u4 = chans[PHI][1], chans[THETA][1], chans[PSI][1]
+        F = allocate(u1, u2, u3, u4, self.af)
+        diag = ([c[0] for c in chans] + list(self.eta1) + list(self.eps) + [c[4] for c in chans]
+                + [math.sqrt(sum(w * w for w in Wj)) for Wj in self.W] + [c[3] for c in chans]
+                + [c[5] for c in chans] + [ux, uy, xr, yr, zr, psr])
+        out = list(F) + [u1, u2, u3, u4, phi_d, theta_d] + diag
+        res = (out, chans, phi_d, theta_d)
+        self._cache_key, self._cache = key, res
+        return res
+
+    # ------------------------------------------------------------ protocol
+    def evaluate(self, t: float, u: Sequence[float]) -> list:
+        """Outputs at ``t``: ``F1_cmd..F4_cmd, u1..u4, phi_ref, theta_ref`` then ``DIAGNOSTICS``.
+
+        Errors (eq. 13), filtered errors (eq. 14), RBF outputs (eq. 17, 18) and the control
+        law (eq. 15) from the adaptive states at ``t``; thrusts by eq. (3) inverted. No state
+        changes (the result is cached for the ``advance`` that follows).
+
+        Parameters
+        ----------
+        t : float
+            Time [s] (the law is time-invariant).
+        u : sequence of float, shape (16,)
+            ``CONTROLLER_INPUTS``: the 12 plant states, then ``x_ref, y_ref, z_ref, psi_ref``.
+        """
+        return list(self._compute(u)[0])
+
+    def advance(self, t: float, h: float, u: Sequence[float]) -> None:
+        """Integrate the update laws (16), (19) and the filters from ``t`` to ``t + h`` [s].
+
+        The controller is sampled: ``s_j`` and ``h_j`` are computed from ``u`` at ``t`` and
+        held, so the integrals are exact: ``W_j += h h_j s_j / gamma_j``,
+        ``eta1_j += h |s_j| / gamma_eta_j``, ``eps_j += h s_j / gamma_eps_j``.
+        """
+        if not h > 0.0:
+            raise ValueError(f"QANFTC.advance: step must be positive, got h={h!r} at t={t:.6g} s")
+        _, chans, phi_d, theta_d = self._compute(u)
+        for j in range(6):
+            s, _, hj, _, _, _ = chans[j]
+            gs = h * s * self.rate_w[j]
+            Wj = self.W[j]
+            for i, hi in enumerate(hj):
+                Wj[i] += gs * hi
+            self.eta1[j] += h * abs(s) * self.rate_eta[j]
+            self.eps[j] += h * s * self.rate_eps[j]
+        if not self.started:
+            self.filt_phi.z = phi_d
+            self.filt_theta.z = theta_d
+            if self.omega_f > 0.0:
+                self.pref = [[u[0], u[3]], [u[1], u[4]], [u[2], u[5]], [u[8], u[11]]]
+            self.started = True
+        self.filt_phi.advance(phi_d, h)
+        self.filt_theta.advance(theta_d, h)
+        if self.omega_f > 0.0:
+            for i in range(4):
+                yv, vv = self.pref[i]
+                self.pref[i] = list(critically_damped_step(u[12 + i], yv, vv, self.omega_f, h))
+        self._cache_key = self._cache = None
