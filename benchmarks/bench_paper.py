@@ -1,6 +1,6 @@
 """Benchmark: the paper scenario at 1 ms through FMUs vs the same components in-process.
 
-Usage: ``python benchmarks/bench_paper.py [--controller pid] [--stop-time 70] [--out FILE]``
+Usage: ``python benchmarks/bench_paper.py [--controller qanftc] [--stop-time 70] [--out FILE]``
 
 Both runs use the same master algorithm (Gauss-Seidel) and the same component code; the
 in-process run replaces every FMU by its pure component (no FMI, no pythonfmu), so the
@@ -26,7 +26,7 @@ from orchestration.scenario import (CONTROLLERS, INJECTOR_MODEL, PLANT_MODEL,  #
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--controller", default="pid", choices=sorted(CONTROLLERS))
+    ap.add_argument("--controller", default="qanftc", choices=sorted(CONTROLLERS))
     ap.add_argument("--scenario", default="paper")
     ap.add_argument("--step", type=float, default=0.001)
     ap.add_argument("--stop-time", type=float, default=70.0)

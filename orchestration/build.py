@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import os
 import shutil
 import sys
 import tempfile
@@ -119,20 +120,26 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_FMU_DIR, validate: bool 
         script = stage / f"{pkg}_slave.py"
         script.write_text(ENTRY_TEMPLATE.format(model=model, pkg=pkg, module=spec.module))
         target = out_dir / f"{model}.fmu"
+        # built beside the target and renamed into place, so that concurrent builders and
+        # readers (parallel runs, test workers) only ever see a complete FMU
+        partial = stage / f"{model}.fmu"
         # an FMU of the same version loaded earlier in this process left its modules in
         # sys.modules: the builder must import the staged copy, not those
         _forget_modules(pkg, script.stem)
         try:
-            FmuBuilder.build_FMU(script, dest=target, project_files=[stage / pkg])
+            FmuBuilder.build_FMU(script, dest=partial, project_files=[stage / pkg])
+            if validate:
+                problems = validate_fmu_file(partial)
+                if problems:
+                    raise UavCosimError(f"{target}: fmpy validation found {len(problems)} "
+                                        "problem(s): " + "; ".join(problems))
+            tmp_target = out_dir / f".{model}.fmu.{os.getpid()}.tmp"
+            shutil.copyfile(partial, tmp_target)
+            os.replace(tmp_target, target)
         finally:
             _forget_modules(pkg, script.stem)
             while str(stage) in sys.path:
                 sys.path.remove(str(stage))
-    if validate:
-        problems = validate_fmu_file(target)
-        if problems:
-            raise UavCosimError(f"{target}: fmpy validation found {len(problems)} problem(s): "
-                                + "; ".join(problems))
     return target
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .errors import UavCosimError
 
-DEFAULT_CONTROLLER = "pid"
+DEFAULT_CONTROLLER = "qanftc"
 
 
 class _Parser(argparse.ArgumentParser):
@@ -245,6 +245,15 @@ def cmd_validate(args) -> int:
     return 1 if bad else 0
 
 
+def cmd_reproduce(args) -> int:
+    from .reproduce import reproduce
+
+    report = reproduce(args.study, Path(args.out), Path(args.fmu_dir), quick=args.quick,
+                       workers=args.workers, progress=_note)
+    print(f"report: {report}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .build import DEFAULT_FMU_DIR
     from .scenario import BUILTIN_SCENARIOS
@@ -275,6 +284,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record one row every N steps [1]")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("reproduce", help="regenerate a study's figures and numbers")
+    rp.add_argument("study", choices=("qanftc",), help="which study")
+    rp.add_argument("--out", default="docs/results/qanftc", help="output folder")
+    rp.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
+    rp.add_argument("--quick", action="store_true", help="only the 1 ms and 10 ms runs")
+    rp.add_argument("--workers", type=_positive_int, help="parallel processes [CPU count]")
+    rp.set_defaults(func=cmd_reproduce)
 
     v = sub.add_parser("validate", help="fmpy validation and port-contract check of FMUs")
     v.add_argument("fmus", nargs="*", help="FMU files (default: every project FMU, built)")
