@@ -200,9 +200,15 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
         print(f"worst end-of-segment |error|: position "
               f"{num(head.get('end_of_segment_pos_max'), '.4f')} m, psi "
               f"{num(head.get('end_of_segment_psi_max'), '.4f')} rad")
-        if m.get("recovery") and m["recovery"].get("events"):
-            print(f"recovered into the 0.1 m band after every event: "
-                  f"{head.get('all_recovered')} (longest {num(head.get('recovery_time_max'), '.2f')} s)")
+        evs = (m.get("recovery") or {}).get("events") or []
+        if evs:
+            missed = [e for e in evs if e.get("recovery_time") is None]
+            if missed:
+                print(f"recovered into the 0.1 m band after every event: no (not after "
+                      + ", ".join(f"{e['time']:g} s" for e in missed) + ")")
+            else:
+                print(f"recovered into the 0.1 m band after every event: yes (longest "
+                      f"{num(head.get('recovery_time_max'), '.2f')} s)")
         print(f"effective rotor thrust: min {num(head.get('thrust_effective_min'), '.2f')} N, "
               f"max {num(head.get('thrust_effective_max'), '.2f')} N")
     tr = m.get("tracking", {}).get("overall") if isinstance(m, dict) else None
@@ -245,6 +251,22 @@ def cmd_validate(args) -> int:
     return 1 if bad else 0
 
 
+def cmd_compare(args) -> int:
+    from .compare import compare
+    from .results import new_run_dir
+
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    out = Path(args.out) if args.out else new_run_dir("results", f"compare-{Path(args.scenario).stem}")
+    md, htm = compare(args.scenario, controllers, out, Path(args.fmu_dir), step=args.step,
+                      stop_time=args.stop_time, algorithm=args.algorithm,
+                      workers=args.workers, progress=_note)
+    print(f"report: {md}\nreport: {htm}")
+    for line in (out / "report.md").read_text().splitlines():
+        if line.startswith("- **"):
+            print(line[2:].replace("**", ""))
+    return 0
+
+
 def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
@@ -284,6 +306,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record one row every N steps [1]")
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     r.set_defaults(func=cmd_run)
+
+    c = sub.add_parser("compare", help="fly several controllers on one scenario; one report")
+    c.add_argument("--scenario", default="paper", help=f"{' | '.join(BUILTIN_SCENARIOS)} | FILE")
+    c.add_argument("--controllers", default="qanftc,sosmc,pid",
+                   help="comma-separated names or FMU paths [qanftc,sosmc,pid]")
+    c.add_argument("--step", type=_positive_float, default=0.001, help="communication step [s]")
+    c.add_argument("--stop-time", type=_positive_float, help="stop time [s] [scenario's, 70]")
+    c.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel")
+    c.add_argument("--out", help="report folder [a new folder under results/]")
+    c.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
+    c.add_argument("--workers", type=_positive_int, help="parallel processes [CPU count]")
+    c.set_defaults(func=cmd_compare)
 
     rp = sub.add_parser("reproduce", help="regenerate a study's figures and numbers")
     rp.add_argument("study", choices=("qanftc",), help="which study")

@@ -1,0 +1,359 @@
+"""``uavcosim compare``: several controllers on one scenario, one report (MD + HTML).
+
+Each controller flies the same system (only the controller FMU differs) in its own
+process when more than one core is free (pythonfmu FMUs share one interpreter per
+process, so processes are what scales). The report has paper-style figures with the
+controllers overlaid (Fig. 1 positions, Fig. 2 u1..u4, Fig. 3 3D trajectories, plus angles
+and rotor thrusts, event times marked), metric tables overall and per Table 3 segment, and a
+generated verdict line per controller.
+"""
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from .errors import UavCosimError
+
+AXES = ("x", "y", "z", "psi")
+
+
+def _run_controller(label: str, ctrl_path: str, scenario: str, fmu_dir: str, step: float,
+                    stop_time: float | None, algorithm: str, out_dir: str) -> dict[str, Any]:
+    """One controller's flight; returns its summary and a decimated frame for figures."""
+    from .master import simulate
+    from .results import write_summary
+    from .scenario import get_scenario, standard_system
+
+    sc = get_scenario(scenario)
+    system = standard_system(Path(ctrl_path), Path(fmu_dir), sc, step=step,
+                             stop_time=stop_time, algorithm=algorithm, name=f"{sc.name}-{label}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    r = simulate(system, csv_path=out / "timeseries.csv")
+    summary = write_summary(r, system, out, plots=False)
+    every = max(1, int(round(0.01 / step)))
+    frame = out / "figure_data.pkl"
+    r.data.iloc[::every].reset_index(drop=True).to_pickle(frame)
+    return {"label": label, "summary": summary, "frame": str(frame)}
+
+
+def _get(d: Any, *keys, default=None):
+    for k in keys:
+        if isinstance(d, dict):
+            d = d.get(k)
+        elif isinstance(d, list) and isinstance(k, int) and -len(d) <= k < len(d):
+            d = d[k]
+        else:
+            return default
+        if d is None:
+            return default
+    return d
+
+
+def _num(v, nd=3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, float)):
+        a = abs(v)
+        if a != 0 and (a >= 1e5 or a < 10 ** -nd):
+            return f"{v:.{nd}e}"
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+# -- tables --------------------------------------------------------------------------------
+def overall_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    head = ["controller", "outcome", "crash time [s]"]
+    head += [f"RMSE {a}" for a in AXES] + [f"max abs {a}" for a in AXES]
+    head += ["worst EoS pos [m]", "worst EoS psi [rad]", "max recovery [s]"]
+    head += [f"effort int u{i}^2" for i in range(1, 5)] + [f"peak abs u{i}" for i in range(1, 5)]
+    head += [f"TV u{i}" for i in range(1, 5)] + ["min F [N]", "max F [N]"]
+    rows = []
+    for r in results:
+        s = r["summary"]
+        m = s.get("metrics", {})
+        o = s["outcome"]
+        row = [r["label"], o["status"], _num(o["time"], 2) if o["status"] != "completed" else "-"]
+        row += [_num(_get(m, "tracking", "overall", a, "rmse")) for a in AXES]
+        row += [_num(_get(m, "tracking", "overall", a, "max_abs")) for a in AXES]
+        evs = _get(m, "recovery", "events", default=[]) or []
+        missed = sum(1 for e in evs if e.get("recovery_time") is None)
+        rec = (f"not recovered after {missed} of {len(evs)} events" if missed
+               else _num(_get(m, "headline", "recovery_time_max"), 2) if evs else "no events")
+        row += [_num(_get(m, "headline", "end_of_segment_pos_max"), 4),
+                _num(_get(m, "headline", "end_of_segment_psi_max"), 4), rec]
+        for key in ("integral_u2", "peak_abs", "total_variation"):
+            row += [_num(_get(m, "control_effort", "overall", f"u{i}", key), 1)
+                    for i in range(1, 5)]
+        row += [_num(_get(m, "thrust", "effective", "min"), 1),
+                _num(_get(m, "thrust", "effective", "max"), 1)]
+        rows.append(row)
+    return head, rows
+
+
+def segment_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    head = ["segment", "controller"] + [f"RMSE {a}" for a in AXES] + [f"max abs {a}" for a in AXES]
+    head += ["EoS x", "EoS y", "EoS z", "EoS psi"]
+    rows = []
+    nseg = max(len(_get(r["summary"], "metrics", "tracking", "segments", default=[]))
+               for r in results)
+    for i in range(nseg):
+        for r in results:
+            m = r["summary"].get("metrics", {})
+            seg = _get(m, "tracking", "segments", i)
+            eos = _get(m, "end_of_segment", "segments", i) or _get(m, "end_of_segment", i)
+            if seg is None:
+                rows.append([f"#{i + 1}", r["label"]] + ["n/a (no data)"] * 12)
+                continue
+            row = [f"#{i + 1} {seg['t_start']:g}-{seg['t_end']:g} s", r["label"]]
+            row += [_num(_get(seg, a, "rmse")) for a in AXES]
+            row += [_num(_get(seg, a, "max_abs")) for a in AXES]
+            row += [_num(_get(eos, a), 4) for a in AXES]
+            rows.append(row)
+    return head, rows
+
+
+def step_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    head = ["step at [s]", "axis", "from -> to", "controller", "settling 2 % [s]",
+            "settling 0.1 [s]", "overshoot [%]"]
+    keyed: dict[tuple, dict[str, dict]] = {}
+    for r in results:
+        for st in _get(r["summary"], "metrics", "steps", "steps", default=[]) or []:
+            keyed.setdefault((st["t_step"], st["axis"], st["from"], st["to"]), {})[r["label"]] = st
+    rows = []
+    for (t, ax, a, b), per in sorted(keyed.items()):
+        for r in results:
+            st = per.get(r["label"])
+            rows.append([f"{t:g}", ax, f"{a:g} -> {b:g}", r["label"],
+                         _num(_get(st, "settling_time_rel"), 2) if st else "n/a (no data)",
+                         _num(_get(st, "settling_time_abs"), 2) if st else "n/a (no data)",
+                         _num(_get(st, "overshoot_pct"), 1) if st else "n/a (no data)"])
+    return head, rows
+
+
+def recovery_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    head = ["event at [s]", "event", "controller", "peak |e| x", "peak |e| y", "peak |e| z",
+            "peak |e| psi", "recovery into 0.1 m [s]"]
+    rows = []
+    evs = {}
+    for r in results:
+        for e in _get(r["summary"], "metrics", "recovery", "events", default=[]) or []:
+            evs.setdefault(e["time"], (e.get("label", ""), {}))[1][r["label"]] = e
+    for t, (label, per) in sorted(evs.items()):
+        for r in results:
+            e = per.get(r["label"])
+            if e is None:
+                rows.append([f"{t:g}", label, r["label"]] + ["n/a (no data)"] * 5)
+                continue
+            rec = e.get("recovery_time")
+            rows.append([f"{t:g}", label, r["label"]]
+                        + [_num(_get(e, "peak_abs", a)) for a in AXES]
+                        + [_num(rec, 2) if rec is not None else "not recovered"])
+    return head, rows
+
+
+VERDICT_METRICS = (
+    ("RMSE x", ("tracking", "overall", "x", "rmse"), "m"),
+    ("RMSE y", ("tracking", "overall", "y", "rmse"), "m"),
+    ("RMSE z", ("tracking", "overall", "z", "rmse"), "m"),
+    ("RMSE psi", ("tracking", "overall", "psi", "rmse"), "rad"),
+    ("worst end-of-segment error", ("headline", "end_of_segment_pos_max"), "m"),
+    ("longest recovery", ("headline", "recovery_time_max"), "s"),
+    ("thrust effort int u1^2", ("control_effort", "overall", "u1", "integral_u2"), "N^2 s"),
+    ("chattering TV u2", ("control_effort", "overall", "u2", "total_variation"), "N"),
+    ("chattering TV u3", ("control_effort", "overall", "u3", "total_variation"), "N"),
+    ("peak |u1|", ("control_effort", "overall", "u1", "peak_abs"), "N"),
+)
+
+
+def verdicts(results: list[dict]) -> list[str]:
+    """One line per controller: outcome, and its best and worst metric relative to the
+    median of all controllers (for a single controller: relative to nothing, so the
+    line names its best and worst tracking axis)."""
+    lines = []
+    values = {name: [_get(r["summary"].get("metrics", {}), *path) for r in results]
+              for name, path, _ in VERDICT_METRICS}
+    for i, r in enumerate(results):
+        o = r["summary"]["outcome"]
+        head = ("completed" if o["status"] == "completed"
+                else f"{o['status']} at t = {o['time']:.2f} s ({o['reason']})")
+        ratios = []
+        for name, path, unit in VERDICT_METRICS:
+            vals = [v for v in values[name] if isinstance(v, (int, float)) and math.isfinite(v)]
+            v = values[name][i]
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or len(vals) < 2:
+                continue
+            med = sorted(vals)[len(vals) // 2]
+            ratios.append(((v + 1e-12) / (med + 1e-12), name, v, unit))
+        if ratios:
+            best, worst = min(ratios), max(ratios)
+            lines.append(f"**{r['label']}**: {head}; best: {best[1]} {_num(best[2])} {best[3]} "
+                         f"({best[0]:.2f}x the median); worst: {worst[1]} {_num(worst[2])} "
+                         f"{worst[3]} ({worst[0]:.2f}x the median)")
+        else:
+            rm = {a: _get(r["summary"].get("metrics", {}), "tracking", "overall", a, "rmse")
+                  for a in "xyz"}
+            rm = {a: v for a, v in rm.items() if v is not None}
+            if rm:
+                b, w = min(rm, key=rm.get), max(rm, key=rm.get)
+                lines.append(f"**{r['label']}**: {head}; best tracked axis {b} (RMSE "
+                             f"{_num(rm[b])} m), worst {w} (RMSE {_num(rm[w])} m)")
+            else:
+                lines.append(f"**{r['label']}**: {head}")
+    return lines
+
+
+# -- rendering -----------------------------------------------------------------------------
+def _md_table(head, rows) -> list[str]:
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out += ["| " + " | ".join(row) + " |" for row in rows]
+    return out
+
+
+def _html_table(head, rows) -> str:
+    h = "".join(f"<th>{html.escape(c)}</th>" for c in head)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>"
+                   for row in rows)
+    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _inline(text: str) -> str:
+    """``**bold**`` and backticks of the verdict lines as HTML."""
+    import re
+
+    t = html.escape(text)
+    t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
+    return re.sub(r"`(.+?)`", r"<code>\1</code>", t)
+
+
+def write_reports(results: list[dict], out: Path, title: str, intro: list[str],
+                  events: list[tuple[float, str]]) -> tuple[Path, Path]:
+    import pandas as pd
+
+    from . import plots
+
+    runs = {r["label"]: pd.read_pickle(r["frame"]) for r in results}
+    figs = [
+        ("Fig. 1: positions vs reference", plots.plot_positions(
+            runs, out / "fig1_positions.png", events=events, title="Fig. 1: x, y, z")),
+        ("Fig. 2: control signals", plots.plot_controls(
+            runs, out / "fig2_controls.png", events=events, title="Fig. 2: u1..u4")),
+        ("Fig. 3: 3D trajectories", plots.plot_trajectory_3d(
+            runs, out / "fig3_trajectory_3d.png", events=events, title="Fig. 3: 3D trajectory",
+            layout="panels")),
+        ("Angles", plots.plot_angles(runs, out / "angles.png", events=events, title="Angles")),
+        ("Rotor thrusts", plots.plot_thrusts(runs, out / "thrusts.png", events=events,
+                                             title="Rotor thrusts")),
+    ]
+    sections = [("Overall", overall_table(results)), ("Per Table 3 segment", segment_table(results)),
+                ("Steps: settling and overshoot", step_table(results)),
+                ("After each event: peak error and recovery", recovery_table(results))]
+    verdict = verdicts(results)
+    md = [f"# {title}", ""] + intro + ["", "## Verdict", ""] + [f"- {v}" for v in verdict] + [""]
+    for name, (head, rows) in sections:
+        md += [f"## {name}", ""] + _md_table(head, rows) + [""]
+    md += ["## Figures", ""] + [f"![{cap}]({Path(p).name})" for cap, p in figs] + [""]
+    md_path = out / "report.md"
+    md_path.write_text("\n".join(md) + "\n")
+
+    css = ("body{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em}"
+           "table{border-collapse:collapse;font-size:12px;margin-bottom:1.5em}"
+           "td,th{border:1px solid #bbb;padding:3px 6px;text-align:right}"
+           "th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
+           "img{max-width:100%;border:1px solid #ddd;margin:0.5em 0}")
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+             f"</title><style>{css}</style></head><body><h1>{html.escape(title)}</h1>"]
+    parts += [f"<p>{_inline(p)}</p>" for p in intro if p.strip()]
+    parts.append("<h2>Verdict</h2><ul>" + "".join(f"<li>{_inline(v)}</li>" for v in verdict)
+                 + "</ul>")
+    for name, (head, rows) in sections:
+        parts.append(f"<h2>{html.escape(name)}</h2>" + _html_table(head, rows))
+    parts.append("<h2>Figures</h2>")
+    for cap, p in figs:
+        data = base64.b64encode(Path(p).read_bytes()).decode()
+        parts.append(f"<figure><img alt='{html.escape(cap)}' src='data:image/png;base64,{data}'>"
+                     f"<figcaption>{html.escape(cap)}</figcaption></figure>")
+    parts.append("</body></html>")
+    html_path = out / "report.html"
+    html_path.write_text("\n".join(parts))
+    return md_path, html_path
+
+
+def compare(scenario: str, controllers: list[str], out: Path, fmu_dir: Path,
+            step: float = 0.001, stop_time: float | None = None,
+            algorithm: str = "gauss-seidel", workers: int | None = None,
+            progress=print) -> tuple[Path, Path]:
+    """Fly every controller on ``scenario`` and write ``report.md`` and ``report.html``."""
+    from .build import ensure_fmus
+    from .cli import resolve_controller
+    from .contract import contract_diff
+    from .results import event_list
+    from .scenario import (INJECTOR_MODEL, PLANT_MODEL, REFERENCE_MODEL, get_scenario,
+                           standard_system)
+
+    if not controllers:
+        raise UavCosimError("compare: --controllers is empty")
+    sc = get_scenario(scenario)
+    resolved = []
+    for c in controllers:
+        path, model = resolve_controller(c, fmu_dir)
+        label = model or path.stem
+        if label in [r[0] for r in resolved]:
+            raise UavCosimError(f"compare: controller {c!r} is listed twice")
+        resolved.append((label, path, model))
+    ensure_fmus([REFERENCE_MODEL, INJECTOR_MODEL, PLANT_MODEL]
+                + [m for _, _, m in resolved if m], fmu_dir, progress=progress)
+    for label, path, model in resolved:
+        if model is None:
+            diff = contract_diff(path, "controller")
+            if diff:
+                raise UavCosimError(f"compare: {path} does not honour the controller port "
+                                    "contract: " + "; ".join(diff))
+    out.mkdir(parents=True, exist_ok=True)
+    free = max(1, (os.cpu_count() or 1))
+    workers = workers or min(len(resolved), free)
+    t0 = time.perf_counter()
+    results: dict[str, dict] = {}
+    args = [(label, str(path), scenario, str(fmu_dir), step, stop_time, algorithm,
+             str(out / label)) for label, path, _ in resolved]
+    if workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futs = {pool.submit(_run_controller, *a): a[0] for a in args}
+            for fut in as_completed(futs):
+                r = fut.result()
+                results[r["label"]] = r
+                progress(f"{r['label']}: {r['summary']['outcome']['status']} "
+                         f"({time.perf_counter() - t0:.0f} s)")
+    else:
+        for a in args:
+            r = _run_controller(*a)
+            results[r["label"]] = r
+            progress(f"{r['label']}: {r['summary']['outcome']['status']} "
+                     f"({time.perf_counter() - t0:.0f} s)")
+    ordered = [results[label] for label, _, _ in resolved]
+    system = standard_system(resolved[0][1], fmu_dir, sc, step=step, stop_time=stop_time)
+    events = event_list(system)
+    intro = [f"Scenario `{sc.name}`: {sc.description}",
+             f"Master: {algorithm}, communication step {step:g} s, 0-{system.stop_time:g} s; "
+             f"controllers run in {workers} process(es). Per-controller time series and "
+             f"summaries are in the sub-folders.",
+             "EoS = end of segment (max |error| over the last second of a Table 3 segment). "
+             "Recovery = time from the event until max(|e_x|, |e_y|, |e_z|) is back inside "
+             "0.1 m for good (until the next event or reference change). Effort = integral "
+             "of u_i^2 dt; TV = total variation sum |delta u_i| (chattering). Definitions in "
+             "`orchestration/metrics.py`."]
+    md, htm = write_reports(ordered, out, f"Controller comparison: {sc.name}", intro, events)
+    (out / "comparison.json").write_text(json.dumps(
+        {r["label"]: r["summary"]["outcome"] for r in ordered}, indent=2) + "\n")
+    for r in ordered:
+        Path(r["frame"]).unlink(missing_ok=True)
+    return md, htm
