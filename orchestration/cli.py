@@ -148,7 +148,15 @@ def cmd_run(args) -> int:
         if args.controller or args.scenario:
             raise UavCosimError("--system describes the whole system: do not combine it with "
                                 "--controller or --scenario")
-        system = load_system(args.system, overrides)
+        sys_path = Path(args.system)
+        if sys_path.suffix.lower() in (".ssp", ".ssd") or sys_path.is_dir():
+            from .ssp import read_ssp
+
+            if not sys_path.exists():
+                raise UavCosimError(f"{sys_path}: file not found")
+            system = read_ssp(sys_path, overrides=overrides)
+        else:
+            system = load_system(sys_path, overrides)
         label = system.name
     else:
         scenario = get_scenario(args.scenario or "paper")
@@ -267,6 +275,107 @@ def cmd_compare(args) -> int:
     return 0
 
 
+EXPORT_README = """\
+# uavcosim export: {name}
+
+Made by `uavcosim export --controller {controller} --scenario {scenario}` ({version}).
+
+| file | what it is |
+|---|---|
+{rows}
+
+## What a host needs
+
+All FMUs are pythonfmu FMUs (FMI 2.0 Co-Simulation, linux64 and win64 binaries): the
+process that loads them must provide a CPython 3.11 with these packages importable:
+{packages}. All pythonfmu FMUs in one process share that interpreter (threads give no
+speed-up; processes do).
+
+- A Python host (fmpy, libcosimpy, ecospy's Python API): run it from that environment.
+- A host that is not a Python process (the `ecos` command line, an FMI tool in C/C++):
+  preload the environment's libpython and point Python at the environment, e.g. with the
+  lines in `env.sh` (written for the environment that made this export; `uavcosim
+  host-env` prints them for the current one):
+
+```bash
+{shell}
+```
+
+Run the SSP with libcosim from Python: `orchestration.interop.run_libcosim("system.ssp",
+{step!r}, {stop!r})`; with this project: `uavcosim run --system system.ssp`. Run the container
+alone: `fmpy simulate closed_loop.fmu --stop-time {stop!r} --output-interval {step!r}`.
+"""
+
+
+def cmd_export(args) -> int:
+    import shutil
+
+    from .build import ensure_fmus, validate_fmu_file
+    from .contract import contract_diff
+    from .interop import build_container_fmu, host_env
+    from .results import versions
+    from .scenario import (INJECTOR_MODEL, PLANT_MODEL, REFERENCE_MODEL, get_scenario,
+                           standard_system)
+    from .ssp import write_ssp
+
+    fmu_dir = Path(args.fmu_dir)
+    out = Path(args.out)
+    scenario = get_scenario(args.scenario)
+    ctrl_path, ctrl_model = resolve_controller(args.controller, fmu_dir)
+    ensure_fmus([REFERENCE_MODEL, INJECTOR_MODEL, PLANT_MODEL] + ([ctrl_model] if ctrl_model
+                                                                    else []), fmu_dir,
+                progress=_note)
+    if ctrl_model is None:
+        diff = contract_diff(ctrl_path, "controller")
+        if diff:
+            raise UavCosimError(f"--controller {ctrl_path}: the FMU does not honour the "
+                                "controller port contract: " + "; ".join(diff))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "fmus").mkdir(exist_ok=True)
+    system = standard_system(ctrl_path, fmu_dir, scenario, step=args.step,
+                             stop_time=args.stop_time, algorithm=args.algorithm)
+    rows = []
+    for inst in system.instances.values():
+        target = out / "fmus" / Path(inst.fmu).name
+        shutil.copyfile(inst.fmu, target)
+        problems = validate_fmu_file(target)
+        if problems:
+            raise UavCosimError(f"export: {target} fails validation: " + "; ".join(problems))
+        rows.append(f"| `fmus/{target.name}` | the `{inst.name}` FMU (fmpy validation: 0 "
+                    "problems) |")
+    ssp = write_ssp(system, out / "system.ssp")
+    rows.append("| `system.ssp` | SSP 1.0 archive: `SystemStructure.ssd` (components, "
+                "connectors, connections, parameter bindings) and the FMUs under `resources/` |")
+    _note(f"wrote {ssp}")
+    try:
+        container = build_container_fmu(system, out / "closed_loop.fmu",
+                                        algorithm="gauss-seidel")
+        rows.append("| `closed_loop.fmu` | fmpy container FMU of the whole closed loop "
+                    "(Gauss-Seidel transfer order): one FMU that flies the scenario by itself |")
+        _note(f"wrote {container}")
+    except Exception as e:  # fmpy could not build it: say so in the README
+        rows.append(f"| (no `closed_loop.fmu`) | fmpy could not build the container: {e} |")
+    env = host_env()
+    (out / "env.sh").write_text(env["shell"] + "\n")
+    rows.append("| `env.sh` | environment for hosts that are not Python processes |")
+    rows.append("| `README.md` | this file |")
+    v = versions()
+    pkgs = ", ".join(f"{k} {v[k]}" for k in ("fmpy", "pythonfmu", "numpy") if k in v)
+    (out / "README.md").write_text(EXPORT_README.format(
+        name=system.name, controller=args.controller, scenario=args.scenario,
+        version=f"uavcosim {v.get('uavcosim', '?')}", rows="\n".join(rows), packages=pkgs,
+        shell=env["shell"], step=system.step, stop=system.stop_time))
+    print(f"exported {system.name} to {out}")
+    return 0
+
+
+def cmd_host_env(args) -> int:
+    from .interop import host_env
+
+    print(host_env()["shell"])
+    return 0
+
+
 def cmd_reproduce(args) -> int:
     from .reproduce import reproduce
 
@@ -293,7 +402,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--controller", help="pid | qanftc | sosmc | PATH.fmu "
                    f"[{DEFAULT_CONTROLLER}]")
     r.add_argument("--scenario", help=f"{' | '.join(BUILTIN_SCENARIOS)} | FILE [paper]")
-    r.add_argument("--system", help="a system file (TOML/JSON) instead of controller+scenario")
+    r.add_argument("--system", help="a system file (TOML/JSON) or an SSP (.ssp/.ssd) instead "
+                   "of controller+scenario")
     r.add_argument("--step", type=_positive_float, help="communication step [s] [0.001]")
     r.add_argument("--stop-time", type=_positive_float, help="stop time [s] [70]")
     r.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"),
@@ -318,6 +428,21 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
     c.add_argument("--workers", type=_positive_int, help="parallel processes [CPU count]")
     c.set_defaults(func=cmd_compare)
+
+    e = sub.add_parser("export", help="FMUs, an SSP archive and a container FMU for other tools")
+    e.add_argument("--controller", default=DEFAULT_CONTROLLER,
+                   help="qanftc | sosmc | pid | PATH.fmu [qanftc]")
+    e.add_argument("--scenario", default="paper", help=f"{' | '.join(BUILTIN_SCENARIOS)} | FILE")
+    e.add_argument("--step", type=_positive_float, default=0.001, help="communication step [s]")
+    e.add_argument("--stop-time", type=_positive_float, help="stop time [s] [70]")
+    e.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
+                   help="algorithm recorded in the SSP annotation [gauss-seidel]")
+    e.add_argument("--out", required=True, help="output folder")
+    e.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
+    e.set_defaults(func=cmd_export)
+
+    he = sub.add_parser("host-env", help="environment a non-Python FMI host needs (shell)")
+    he.set_defaults(func=cmd_host_env)
 
     rp = sub.add_parser("reproduce", help="regenerate a study's figures and numbers")
     rp.add_argument("study", choices=("qanftc",), help="which study")

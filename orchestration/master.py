@@ -13,7 +13,10 @@ are set, the row is recorded and every unit steps ``[t_k, t_k + h]``. Each input
 
 Jacobi, at tick k: every unit's outputs are read first (with the inputs it received at
 tick k-1), recorded, then every input is set and every unit steps. A value crosses one
-link per step: one step of delay per link (controller -> injector -> plant: two).
+link per step: one step of delay per link (controller -> injector -> plant: two). Before
+tick 0 the start values are passed through the connections N times (N = number of
+instances), as libcosim and ecos do, so that row 0 is consistent and a Jacobi run equals
+theirs step for step (``docs/interoperability.md``).
 """
 from __future__ import annotations
 
@@ -299,6 +302,15 @@ def _loop(system, units, names, order, rec, monitor, n_steps, progress, record_e
             setter([outs[s][i] for s, i in srcs])
 
     try:
+        if not gs:
+            # start values through the connections, as libcosim and ecos initialize: N
+            # rounds (N = number of instances) of "read every output, set every input",
+            # so that every value of row 0 is consistent with its sources at t0
+            for _ in range(len(names)):
+                for n in order:
+                    outs[n] = units[n].get_outputs()
+                for n in order:
+                    feed(allc[n])
         for k in range(n_steps + 1):
             t = t0 + k * h
             if gs:

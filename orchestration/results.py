@@ -94,7 +94,7 @@ def write_summary(result: RunResult, system: System, out_dir: Path,
     """Compute the metrics, draw the figures and write ``summary.json``; return it."""
     from . import metrics
 
-    events = event_list(system)
+    events = [(t, lab) for t, lab in event_list(system) if t <= system.stop_time]
     df = result.data
     summary: dict[str, Any] = {
         "outcome": result.outcome.to_dict(),

@@ -125,14 +125,15 @@ def test_fmus_are_terminated_and_freed_also_on_error(mock_fmus, monkeypatch):
 
     def init_bad(self, t0, stop):
         orig_init(self, t0, stop)
-        if self.name == "p1":
+        if self.name == "lone":
             self.input_setter([0])([-5.0])
     monkeypatch.setattr(U.FmuUnit, "initialize", init_bad)
-    s = chain(mock_fmus, "jacobi", n_links=2)   # jacobi: p1's bad value reaches p2 at tick 0
+    s = chain(mock_fmus, "jacobi", n_links=2)
+    s.instances["lone"] = Instance("lone", fmu=mock_fmus["Pass"])  # unconnected: keeps -5
     r = simulate(s)
-    assert r.outcome.status == "error" and "'p2'" in r.outcome.reason
+    assert r.outcome.status == "error" and "'lone'" in r.outcome.reason
     assert "mock failure: u = -5.0" in r.outcome.reason
-    for inst in ("clock", "p1", "p2"):
+    for inst in ("clock", "p1", "p2", "lone"):
         for name in ("terminate", "free", "unload"):
             assert (name, inst) in calls
     # every instance freed before any library is unloaded
