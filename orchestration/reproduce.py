@@ -113,6 +113,11 @@ def _run_one(spec: RunSpec, fmu_dir: str, out_dir: str) -> dict[str, Any]:
         out.update(flight_check(df70, events))
         if spec.stop_time > 70.0:
             out["boundedness"] = boundedness(df)
+    if r.outcome.status == "completed":
+        tr = metrics.tracking_metrics(df[df["time"] <= 70.0 + 1e-9])["overall"]
+        out["rmse"] = {a: tr[a]["rmse"] for a in ("x", "y", "z", "psi")}
+        eff = metrics.control_effort(df[df["time"] <= 70.0 + 1e-9], spec.step)["overall"]
+        out["effort"] = {u: eff[u]["integral_u2"] for u in ("u1", "u2", "u3", "u4")}
     thr = metrics.thrust_extremes(df)
     out["min_rotor_thrust"] = thr["effective"]["min"] if thr.get("effective") else None
     out["peak_u1"] = float(np.abs(df["controller.u1"]).max())
@@ -171,9 +176,13 @@ def _row(r: dict[str, Any]) -> str:
     ok = "yes" if r.get("eos_ok") and r.get("recovery_ok") else "no"
     b = r.get("boundedness")
     growth = f"{b['worst']} {b['worst_ratio']:.2f} ({'ok' if b['ok'] else 'FAIL'})" if b else "-"
+    rm = r.get("rmse") or {}
+    eff = r.get("effort") or {}
+    rmse = " / ".join(_fmt(rm.get(a), 3) for a in ("x", "y", "z", "psi")) if rm else "-"
+    effort = " / ".join(f"{eff[u]:.3g}" for u in ("u1", "u2", "u3", "u4")) if eff else "-"
     return (f"| {r['label']} | {r['scenario']} | {r['step'] * 1000:g} ms | {status} | "
             f"{_fmt(w.get('x'))} | {_fmt(w.get('y'))} | {_fmt(w.get('z'))} | {_fmt(w.get('psi'))} | "
-            f"{rec_s} | {ok} | {growth} | {_fmt(r.get('min_rotor_thrust'), 1)} | "
+            f"{rec_s} | {ok} | {growth} | {rmse} | {effort} | {_fmt(r.get('min_rotor_thrust'), 1)} | "
             f"{_fmt(r.get('peak_u1'), 1)} | {r['wall_time_s']:.1f} s |")
 
 
@@ -209,8 +218,9 @@ def write_report(results: list[dict[str, Any]], out: Path, title: str) -> Path:
              "",
              "| run | scenario | step | outcome | EoS x [m] | EoS y [m] | EoS z [m] | EoS psi [rad] "
              "| recovery after event [s] | meets EoS + recovery | worst 200 s growth | "
+             "RMSE x / y / z [m] / psi [rad] (0-70 s) | effort int u1^2 / u2^2 / u3^2 / u4^2 | "
              "min rotor thrust [N] | peak u1 [N] | wall |",
-             "|" + "---|" * 14]
+             "|" + "---|" * 16]
     lines += [_row(r) for r in results]
     lines += ["", "Recovery is measured from the event to the re-entry into the band; at 40 s "
               "and 50 s a reference step coincides with the event, so those times include the "
