@@ -129,7 +129,7 @@ def resolve_controller(name: str, fmu_dir: Path) -> tuple[Path, str | None]:
 
 def cmd_run(args) -> int:
     from .build import ensure_fmus
-    from .contract import contract_diff
+    from .contract import require_controller_contract
     from .master import simulate
     from .results import new_run_dir, write_summary
     from .scenario import (INJECTOR_MODEL, PLANT_MODEL, REFERENCE_MODEL, get_scenario,
@@ -166,10 +166,7 @@ def cmd_run(args) -> int:
             [ctrl_model] if ctrl_model else [])
         ensure_fmus(models, fmu_dir, progress=_note)
         if ctrl_model is None:
-            diff = contract_diff(ctrl_path, "controller")
-            if diff:
-                raise UavCosimError(f"--controller {ctrl_path}: the FMU does not honour the "
-                                    f"controller port contract: " + "; ".join(diff))
+            require_controller_contract(ctrl_path, "--controller")
         system = standard_system(ctrl_path, fmu_dir, scenario,
                                  step=overrides.get("step", 0.001),
                                  stop_time=overrides.get("stop_time"),
@@ -212,7 +209,7 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
         if evs:
             missed = [e for e in evs if e.get("recovery_time") is None]
             if missed:
-                print(f"recovered into the 0.1 m band after every event: no (not after "
+                print("recovered into the 0.1 m band after every event: no (not after "
                       + ", ".join(f"{e['time']:g} s" for e in missed) + ")")
             else:
                 print(f"recovered into the 0.1 m band after every event: yes (longest "
@@ -311,7 +308,7 @@ def cmd_export(args) -> int:
     import shutil
 
     from .build import ensure_fmus, validate_fmu_file
-    from .contract import contract_diff
+    from .contract import require_controller_contract
     from .interop import build_container_fmu, host_env
     from .results import versions
     from .scenario import (INJECTOR_MODEL, PLANT_MODEL, REFERENCE_MODEL, get_scenario,
@@ -326,10 +323,7 @@ def cmd_export(args) -> int:
                                                                     else []), fmu_dir,
                 progress=_note)
     if ctrl_model is None:
-        diff = contract_diff(ctrl_path, "controller")
-        if diff:
-            raise UavCosimError(f"--controller {ctrl_path}: the FMU does not honour the "
-                                "controller port contract: " + "; ".join(diff))
+        require_controller_contract(ctrl_path, "--controller")
     out.mkdir(parents=True, exist_ok=True)
     (out / "fmus").mkdir(exist_ok=True)
     system = standard_system(ctrl_path, fmu_dir, scenario, step=args.step,

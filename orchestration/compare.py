@@ -295,7 +295,7 @@ def compare(scenario: str, controllers: list[str], out: Path, fmu_dir: Path,
     """Fly every controller on ``scenario`` and write ``report.md`` and ``report.html``."""
     from .build import ensure_fmus
     from .cli import resolve_controller
-    from .contract import contract_diff
+    from .contract import require_controller_contract
     from .results import event_list
     from .scenario import (INJECTOR_MODEL, PLANT_MODEL, REFERENCE_MODEL, get_scenario,
                            standard_system)
@@ -314,10 +314,7 @@ def compare(scenario: str, controllers: list[str], out: Path, fmu_dir: Path,
                 + [m for _, _, m in resolved if m], fmu_dir, progress=progress)
     for label, path, model in resolved:
         if model is None:
-            diff = contract_diff(path, "controller")
-            if diff:
-                raise UavCosimError(f"compare: {path} does not honour the controller port "
-                                    "contract: " + "; ".join(diff))
+            require_controller_contract(path, "compare:")
     out.mkdir(parents=True, exist_ok=True)
     free = max(1, (os.cpu_count() or 1))
     workers = workers or min(len(resolved), free)

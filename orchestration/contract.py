@@ -69,3 +69,13 @@ def contract_diff(fmu: Path | str, role: str = "controller") -> list[str]:
             continue
         lines.append(f"extra     {v.causality:<6} {name} [{v.unit or '-'}]")
     return lines
+
+
+def require_controller_contract(fmu: Path | str, what: str) -> None:
+    """Refuse (``UavCosimError`` with the readable diff) a controller FMU off the contract."""
+    from .errors import UavCosimError
+
+    diff = contract_diff(fmu, "controller")
+    if diff:
+        raise UavCosimError(f"{what} {fmu}: the FMU does not honour the controller port "
+                            "contract: " + "; ".join(diff))

@@ -12,7 +12,7 @@ from components.common.airframe import mix
 from components.controller_fmu.contract import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS
 from components.controller_fmu.sosmc import (SOSMC, SOSMCParams, smooth_sign,
                                              sliding_surfaces, wrap_angle)
-from components.plant_fmu.quadrotor import QuadrotorModel, state_derivative
+from components.plant_fmu.quadrotor import state_derivative
 
 P = SOSMCParams()
 MG = P.m * P.g
@@ -253,65 +253,12 @@ def test_bad_parameters_raise():
 
 # ---------------------------------------------------------------------------------------
 # closed loop: Table 3 references, nominal plant (no faults, no disturbances)
-SEGMENT_ENDS = (10.0, 20.0, 30.0, 40.0, 50.0, 70.0)
-
-
-def table3_reference(t):
-    """Table 3 set-points ``(x_ref, y_ref, z_ref, psi_ref)`` at ``t`` [s]."""
-    if t < 10.0:
-        xyz = (6.0, 6.0, 6.0)
-    elif t < 20.0:
-        xyz = (3.0, 6.0, 6.0)
-    elif t < 30.0:
-        xyz = (3.0, 3.0, 6.0)
-    elif t < 40.0:
-        xyz = (6.0, 3.0, 6.0)
-    elif t < 50.0:
-        xyz = (6.0, 6.0, 6.0)
-    else:
-        xyz = (6.0, 6.0, 0.0)
-    return list(xyz) + [0.5 if t < 50.0 else 0.0]
+from nominal_loop import closed_loop_nominal as _closed_loop  # noqa: E402
 
 
 def closed_loop_nominal(h, T=70.0):
-    """Run SOSMC + plant (Gauss-Seidel, zero delay) and return the run's metrics.
-
-    Returns
-    -------
-    dict with ``seg_err`` (segment end -> max abs error of x, y, z [m] and psi [rad] over
-    the last second of the segment), ``min_z`` [m] after take-off (z > 0.5 m once) and
-    ``crash`` (None or (time, reason)).
-    """
-    plant, ctl = QuadrotorModel(), SOSMC()
-    seg_err = {te: [0.0] * 4 for te in SEGMENT_ENDS}
-    min_z, took_off, crash = math.inf, False, None
-    n = int(round(T / h))
-    for k in range(n):
-        t = k * h                                   # integer tick clock
-        s = plant.evaluate(t, ())
-        uc = s + table3_reference(t)
-        F = ctl.evaluate(t, uc)[:4]
-        plant.advance(t, h, F + [0.0] * 6 + [P.m])
-        ctl.advance(t, h, uc)
-        t1, s1 = (k + 1) * h, plant.state
-        if (not all(math.isfinite(v) for v in s1) or max(abs(s1[6]), abs(s1[7])) >= math.pi / 2
-                or max(abs(v) for v in s1[:3]) > 100.0):
-            crash = (t1, "non-finite, tilt or bound")
-            break
-        took_off = took_off or s1[2] > 0.5
-        if took_off:
-            min_z = min(min_z, s1[2])
-            if s1[2] < -0.2:
-                crash = (t1, "ground")
-                break
-        for te in SEGMENT_ENDS:
-            if te - 1.0 - 1e-9 <= t1 <= te + 1e-9:
-                ref = table3_reference(te - 1e-6)
-                e = seg_err[te]
-                for i in range(3):
-                    e[i] = max(e[i], abs(s1[i] - ref[i]))
-                e[3] = max(e[3], abs(wrap_angle(s1[8] - ref[3])))
-    return {"seg_err": seg_err, "min_z": min_z, "crash": crash}
+    """The shared in-process loop (tests/nominal_loop.py) with this controller."""
+    return _closed_loop(SOSMC(), h, T, mass=P.m)
 
 
 @pytest.mark.parametrize("h", [0.001, 0.01])

@@ -100,7 +100,6 @@ def test_unknown_parameter_is_refused(tmp_path, mock_fmus):
 
 
 def test_plant_and_controller_inputs_must_be_connected(fmu_dir, tmp_path):
-    sc = get_scenario("nominal")
     conns = [c for c in standard_connections() if not (c.dst == "plant" and c.dst_var == "mass")]
     from orchestration.system import Instance, System
     inst = {"reference": Instance("reference", fmu=fmu_dir / "Reference.fmu"),

@@ -8,7 +8,7 @@ variables) and are allowed on top of the contract.
 from __future__ import annotations
 
 import math
-from typing import ClassVar, Sequence
+from typing import ClassVar
 
 from ..common.component import Component
 
@@ -60,6 +60,11 @@ class ControllerComponent(Component):
         cls.UNITS = dict(CONTRACT_UNITS, **{DIAG_PREFIX + k: v for k, v in cls.DIAG_UNITS.items()})
         cls.DEPENDS = {o: CONTROLLER_INPUTS for o in cls.OUTPUTS}
         cls.DESCRIPTIONS = dict(CONTRACT_DESCRIPTIONS, **getattr(cls, "DIAG_DESCRIPTIONS", {}))
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle [rad] into ``[-pi, pi)``."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def tilt_from_virtual(ux: float, uy: float, psi: float, max_tilt: float) -> tuple[float, float]:

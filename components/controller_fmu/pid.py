@@ -62,7 +62,7 @@ from typing import Sequence
 
 from ..common.airframe import Airframe, allocate
 from ..common.component import param
-from .contract import ControllerComponent, FilteredDerivative, tilt_from_virtual
+from .contract import ControllerComponent, FilteredDerivative, tilt_from_virtual, wrap_angle
 
 _XYZ = ("x", "y", "z")
 _ATT = ("phi", "theta", "psi")
@@ -106,11 +106,6 @@ class PIDParams(Airframe):
                           "attitude integral gain", names=_ATT)
     i_max_att: tuple = param((3.0, 3.0, 3.0), "rad/s2",
                              "anti-windup clamp on |ki_k I_k| (angular acceleration)", names=_ATT)
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle [rad] into ``[-pi, pi)``."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _clamp(v: float, lo: float, hi: float) -> float:

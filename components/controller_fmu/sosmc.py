@@ -70,7 +70,7 @@ from typing import Sequence
 
 from ..common.airframe import Airframe, allocate, residual_rotor_speed
 from ..common.component import param
-from .contract import ControllerComponent
+from .contract import ControllerComponent, wrap_angle
 
 _CH = ("x", "y", "z", "psi")
 _POLES = ("1", "2", "3")
@@ -106,11 +106,6 @@ class SOSMCParams(Airframe):
                             "literal inertial x-theta / y-phi split, exact only at psi = 0)")
     gyro_iterations: int = param(6, "", "fixed-point passes for Omega_r in the u2, u3 "
                                  "formulas (0: gyroscopic term dropped)")
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle [rad] into ``[-pi, pi)``."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def smooth_sign(s: float, width: float) -> float:
