@@ -381,3 +381,87 @@ def test_ecos_cli_runs_the_ssp_like_libcosim(fmu_dir, tmp_path, monkeypatch):
     assert n >= s.n_steps  # ecos accumulates t += h: its last row may be one step short
     for c in PLANT:  # the CSV has 6 decimals (std::to_string)
         assert np.max(np.abs(theirs[c].to_numpy() - ours[c].to_numpy()[:n])) <= 5.0001e-7, c
+
+
+FOREIGN_SSD = """<?xml version="1.0" encoding="UTF-8"?>
+<a:SystemStructureDescription xmlns:a="http://ssp-standard.org/SSP1/SystemStructureDescription"
+    xmlns:b="http://ssp-standard.org/SSP1/SystemStructureCommon"
+    xmlns:c="http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+    version="1.0" name="foreign">
+  <a:System name="hover-by-disturbance">
+    <a:Elements>
+      <a:Component name="quad" source="resources/QuadrotorPlant.fmu"
+                   type="application/x-fmu-sharedlibrary">
+        <a:Connectors>
+          <a:Connector name="d_z" kind="input"><b:Real/></a:Connector>
+          <a:Connector name="mass" kind="input"><b:Real/></a:Connector>
+          <a:Connector name="z" kind="output"><b:Real/></a:Connector>
+        </a:Connectors>
+        <a:ParameterBindings>
+          <a:ParameterBinding>
+            <a:ParameterValues>
+              <c:ParameterSet version="1.0" name="p">
+                <c:Parameters>
+                  <c:Parameter name="x0_z"><c:Real value="5.0"/></c:Parameter>
+                </c:Parameters>
+              </c:ParameterSet>
+            </a:ParameterValues>
+          </a:ParameterBinding>
+        </a:ParameterBindings>
+      </a:Component>
+      <a:Component name="wind" source="resources/FaultInjector.fmu">
+        <a:Connectors>
+          <a:Connector name="d_z" kind="output"><b:Real/></a:Connector>
+          <a:Connector name="mass" kind="output"><b:Real/></a:Connector>
+        </a:Connectors>
+        <a:ParameterBindings>
+          <a:ParameterBinding>
+            <a:ParameterValues>
+              <c:ParameterSet version="1.0" name="p">
+                <c:Parameters>
+                  <c:Parameter name="events"><c:String value="{events}"/></c:Parameter>
+                  <c:Parameter name="mass0"><c:Real value="2.0"/></c:Parameter>
+                </c:Parameters>
+              </c:ParameterSet>
+            </a:ParameterValues>
+          </a:ParameterBinding>
+        </a:ParameterBindings>
+      </a:Component>
+    </a:Elements>
+    <a:Connections>
+      <a:Connection startElement="wind" startConnector="d_z" endElement="quad" endConnector="d_z"/>
+      <a:Connection startElement="wind" startConnector="mass" endElement="quad" endConnector="mass"/>
+    </a:Connections>
+  </a:System>
+  <a:DefaultExperiment startTime="0" stopTime="2"/>
+</a:SystemStructureDescription>
+"""
+
+
+def test_an_ssp_written_by_hand_in_another_style_runs(fmu_dir, tmp_path):
+    """An SSP not written by write_ssp (other prefixes, no annotations, no units, only the
+    connected connectors): a 2 kg body held up by an upward 'disturbance' d_z = m g until
+    1 s, then free fall. Oracle: z = 5 m until 1 s, then the drag ODE's solution."""
+    import html
+    import json
+
+    events = json.dumps([{"time": 0.0, "until": 1.0, "target": "d_z", "action": "set",
+                          "value": 2.0 * 9.81}])
+    root = tmp_path / "foreign"
+    (root / "resources").mkdir(parents=True)
+    for name in ("QuadrotorPlant.fmu", "FaultInjector.fmu"):
+        (root / "resources" / name).write_bytes((fmu_dir / name).read_bytes())
+    (root / "SystemStructure.ssd").write_text(
+        FOREIGN_SSD.replace("{events}", html.escape(events, quote=True)))
+    s = read_ssp(root, overrides={"step": 0.01})
+    assert s.stop_time == 2.0 and s.step == 0.01
+    assert s.instances["wind"].parameters["events"] == events
+    r = master.simulate(s)
+    assert r.outcome.status == "completed"
+    t = r.data["time"].to_numpy()
+    z = r.data["quad.z"].to_numpy()
+    assert np.allclose(z[t <= 1.0 + 1e-9], 5.0, atol=1e-12)
+    a = 0.1 / 2.0                    # k3 / m
+    tau = t[t > 1.0] - 1.0
+    exact = 5.0 - (9.81 / a) * tau + (9.81 / a ** 2) * (1.0 - np.exp(-a * tau))
+    assert np.max(np.abs(z[t > 1.0] - exact)) < 1e-8
