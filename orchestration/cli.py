@@ -12,7 +12,8 @@ Subcommands:
 
 Exit status: 0 the command did its job (a run that ends in a vehicle crash is a result,
 reported in the summary); 1 an FMU failed during a run, or validation found problems;
-2 a user error (bad file, unknown name, bad number), printed as one line; 130 interrupted.
+2 a user error (bad file, unknown name, bad number), printed as one line; 130 (SIGINT) or
+143 (SIGTERM) interrupted (a run stops at the next step and writes its results).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from .app.reproduce import STUDIES
+from .engine.watchdog import DEFAULT_STEP_TIMEOUT
 from .errors import UavCosimError
 from .registry import CONTROLLERS, DEFAULT_CONTROLLER, available_models
 from .system import ALGORITHMS, DEFAULT_ALGORITHM, DEFAULT_STEP, DEFAULT_STOP_TIME, System
@@ -135,8 +137,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         track=args.track,
         params=args.param or [],
         out=Path(args.out) if args.out else None,
+        overwrite=args.overwrite,
         record_every=args.record_every,
         plots=not args.no_plots,
+        step_timeout=args.step_timeout,
     )
 
     def start(system: System, out_dir: Path) -> Progress:
@@ -148,7 +152,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     done = run(req, start=start, note=_note)
     _print_summary(done.summary, done.out_dir)
-    return 1 if done.result.outcome.status == "error" else 0
+    return done.exit_status
 
 
 def _num(v: Any, fmt: str) -> str:
@@ -356,6 +360,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--track", choices=tuple(TRACKS), help=track_help)
     r.add_argument("--out", help="results folder [a new folder under results/]")
+    r.add_argument(
+        "--overwrite", action="store_true", help="replace an existing non-empty --out folder"
+    )
+    r.add_argument(
+        "--step-timeout",
+        type=_positive_float,
+        default=DEFAULT_STEP_TIMEOUT,
+        help=f"end the run when one step takes longer [s] [{DEFAULT_STEP_TIMEOUT:g}]",
+    )
     r.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
     r.add_argument(
         "--param",

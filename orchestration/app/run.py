@@ -13,12 +13,14 @@ from pathlib import Path
 from typing import Any
 
 from ..engine.master import RunResult, simulate
+from ..engine.watchdog import DEFAULT_STEP_TIMEOUT, SignalStop
 from ..errors import UavCosimError
 from ..registry import DEFAULT_CONTROLLER
-from ..results import RESULTS_ROOT, new_run_dir, write_summary
+from ..results import RESULTS_ROOT, write_summary
 from ..system import DEFAULT_ALGORITHM, DEFAULT_STEP, System, load_system
 from ..uav.tracks import DEFAULT_TRACK
 from .controllers import controller_variables, prepare_loop, resolve_controller
+from .folders import ResultsFolder, check_out, new_run_path
 
 StepProgress = Callable[[int, int], None]
 
@@ -47,11 +49,16 @@ class RunRequest:
     params : sequence of (str, str, object)
         ``(instance, parameter, value)`` overrides.
     out : pathlib.Path, optional
-        Results folder [a new folder under ``results/``].
+        Results folder [a new folder under ``results/``]; written as ``<out>.partial`` and
+        renamed when the run ends (:mod:`.folders`).
+    overwrite : bool
+        Replace an existing non-empty ``out`` (once the new result is complete).
     record_every : int
         Record one row every N steps.
     plots : bool
         Draw the PNG figures.
+    step_timeout : float, optional
+        Wall time [s] one tick may take (the watchdog); None: no watchdog.
     """
 
     fmu_dir: Path
@@ -64,8 +71,10 @@ class RunRequest:
     track: str | None = None
     params: Sequence[tuple[str, str, Any]] = field(default_factory=list)
     out: Path | None = None
+    overwrite: bool = False
     record_every: int = 1
     plots: bool = True
+    step_timeout: float | None = DEFAULT_STEP_TIMEOUT
 
 
 @dataclass(frozen=True)
@@ -75,6 +84,17 @@ class RunReport:
     result: RunResult
     summary: dict[str, Any]
     out_dir: Path
+
+    @property
+    def exit_status(self) -> int:
+        """0 completed or crashed, 1 a unit failed, ``128 + signal`` interrupted."""
+        o = self.result.outcome
+        if o.status == "interrupted":
+            import signal
+
+            name = o.details.get("signal", "SIGINT")
+            return 128 + int(getattr(signal, name, signal.SIGINT))
+        return 1 if o.status == "error" else 0
 
 
 def _overrides(req: RunRequest) -> dict[str, Any]:
@@ -183,14 +203,20 @@ def run(
         crash is an outcome in the summary, not an error.
     """
     system, label = build_system(req, note)
-    out_dir = req.out if req.out is not None else new_run_dir(RESULTS_ROOT, label)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    progress = start(system, out_dir) if start is not None else None
-    result = simulate(
-        system,
-        csv_path=out_dir / "timeseries.csv",
-        progress=progress,
-        record_every=req.record_every,
-    )
-    summary = write_summary(result, system, out_dir, plots=req.plots)
-    return RunReport(result, summary, out_dir)
+    out = req.out if req.out is not None else new_run_path(RESULTS_ROOT, label)
+    check_out(out, req.overwrite)
+    with ResultsFolder(out, req.overwrite) as folder, SignalStop() as stop:
+        progress = start(system, out) if start is not None else None
+        result = simulate(
+            system,
+            csv_path=folder.path / "timeseries.csv",
+            progress=progress,
+            record_every=req.record_every,
+            observers=[stop],
+            step_timeout=req.step_timeout,
+        )
+        try:
+            summary = write_summary(result, system, folder.path, plots=req.plots)
+        finally:  # what was computed is kept, even if the summary could not be written
+            folder.commit()
+    return RunReport(result, summary, out)

@@ -20,6 +20,7 @@ from ..errors import FmuCallError, UavCosimError
 from .algorithms import Algorithm, make_algorithm
 from .observers import FiniteGuard, Observer, Outcome, Progress, Recorder, RunInfo
 from .units import Unit, make_units
+from .watchdog import StepTimeout, Watchdog
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -50,6 +51,7 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     record_every: int = 1,
     observers: Sequence[Observer] = (),
+    step_timeout: float | None = None,
 ) -> RunResult:
     """Run ``system``; stream the outputs to ``csv_path``; return a :class:`RunResult`.
 
@@ -65,6 +67,9 @@ def simulate(
         Record every ``record_every``-th tick (the last row is always kept).
     observers : sequence of Observer
         Extra observers, called after the recorder, the finiteness guard and the monitor.
+    step_timeout : float, optional
+        Wall time [s] a tick may take before the run ends with an ``error`` outcome
+        (:class:`.watchdog.Watchdog`; main thread only). None: no watchdog.
 
     A crash verdict or an FMU failure ends the run early with the outcome recorded and
     every row computed so far kept (in the CSV and in ``RunResult.data``). Errors in the
@@ -78,6 +83,8 @@ def simulate(
     if progress is not None:
         watchers.append(Progress(progress))
     watchers.extend(observers)
+    if step_timeout is not None:
+        watchers.append(Watchdog(step_timeout, flush=recorder.flush))
     units = make_units(system)
     started: list[Unit] = []
     try:
@@ -103,6 +110,9 @@ def simulate(
             u.free()
         for u in units.values():
             u.unload()
+        for w in watchers:
+            if isinstance(w, Watchdog):
+                w.close()
         units.close()
         recorder.close()
     return RunResult(
@@ -148,6 +158,8 @@ def _run(
             algorithm.step(t, h)
     except FmuCallError as e:
         outcome = Outcome("error", e.time, str(e))
+    except StepTimeout as e:  # the alarm came outside a unit call
+        outcome = Outcome("error", t0 + k * h, f"{e} (t={t0 + k * h:.6g} s)")
     wall = _time.perf_counter() - wall0
     for w in watchers:
         w.finish(outcome, k, row)

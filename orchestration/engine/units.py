@@ -393,6 +393,15 @@ class Units(Mapping[str, Unit]):
     def __len__(self) -> int:
         return len(self._units)
 
+    def temp_dirs(self) -> list[str]:
+        """The temporary folders the units unpacked their FMUs into."""
+        own = [
+            str(u.unzip_dir)
+            for u in self._units.values()
+            if isinstance(u, FmuUnit) and u._own_dir and u.unzip_dir
+        ]
+        return list(self._extracted.values()) + own
+
     def close(self) -> None:
         for d in self._extracted.values():
             shutil.rmtree(d, ignore_errors=True)

@@ -1,4 +1,7 @@
-"""Mock FMU for master tests: ``y = u`` with direct feedthrough; fails when u < -1."""
+"""Mock FMU for master tests: ``y = u`` with direct feedthrough; fails when u < -1; blocks
+in ``do_step`` once ``u >= hang_at`` (a parameter, negative: never)."""
+
+import time
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
@@ -13,6 +16,15 @@ class Pass(Fmi2Slave):
         )  # pythonfmu 0.7 workaround, see components/common/fmi_slave.py
         self._log_queue_pins = [self.log_queue] * 1000
         self.u = 0.0
+        self.hang_at = -1.0
+        self.register_variable(
+            Real(
+                "hang_at",
+                causality=Fmi2Causality.parameter,
+                variability=Fmi2Variability.tunable,
+                start=-1.0,
+            )
+        )
         self.register_variable(
             Real(
                 "u",
@@ -33,6 +45,8 @@ class Pass(Fmi2Slave):
     def do_step(self, current_time, step_size):
         if self.u < -1.0:
             raise ValueError(f"mock failure: u = {self.u} < -1 at t = {current_time}")
+        if 0.0 <= self.hang_at <= self.u:
+            time.sleep(3600.0)  # a call that never returns (in the watchdog's reach)
         return True
 
 
