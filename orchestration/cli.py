@@ -8,7 +8,8 @@ Subcommands:
 ``compare``    fly several controllers on one scenario, one report (MD + HTML);
 ``export``     FMUs, an SSP archive and a container FMU for other tools;
 ``host-env``   the environment a non-Python FMI host needs (shell lines);
-``reproduce``  regenerate a study's figures and numbers.
+``reproduce``  regenerate a study's figures and numbers;
+``campaign``   fly many sampled fault cases per controller on Dask, one table and report.
 
 Exit status: 0 the command did its job (a run that ends in a vehicle crash is a result,
 reported in the summary); 1 an FMU failed during a run, or validation found problems;
@@ -32,6 +33,9 @@ from .errors import UavCosimError
 from .registry import CONTROLLERS, DEFAULT_CONTROLLER, available_models
 from .system import ALGORITHMS, DEFAULT_ALGORITHM, DEFAULT_STEP, DEFAULT_STOP_TIME, System
 from .uav.tracks import DEFAULT_TRACK, TRACKS
+from .uav.verdict import EOS_POS, EOS_PSI, RECOVERY, TrackingRules
+
+MAX_LISTED = 10  # event times printed in one summary line (all are in summary.json)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -74,36 +78,47 @@ def _param(text: str) -> tuple[str, str, object]:
 
 
 class Progress:
-    """A one-line progress bar on stderr (plain lines every 10 % when not a terminal)."""
+    """Progress of a run on stderr: a tqdm bar (simulated seconds, rate as a real-time
+    factor, ETA) on a terminal; plain lines every 10 % with an ETA otherwise."""
 
     def __init__(self, label: str, stop_time: float, t0: float, h: float):
         self.label, self.stop, self.t0, self.h = label, stop_time, t0, h
-        self.tty = sys.stderr.isatty()
         self.start = time.perf_counter()
         self.last_decile = -1
+        self.bar = None
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=stop_time - t0,
+                desc=label,
+                unit="s",
+                unit_scale=False,
+                bar_format="{desc} {percentage:5.1f}%|{bar:30}| t={n:.2f}/{total:g} s "
+                "[{elapsed}<{remaining}, {rate_fmt}]",
+                file=sys.stderr,
+                leave=True,
+                dynamic_ncols=True,
+            )
 
     def __call__(self, k: int, n: int) -> None:
         frac = k / max(n, 1)
-        t = self.t0 + k * self.h
-        el = time.perf_counter() - self.start
-        if self.tty:
-            width = 30
-            fill = int(width * frac)
-            sys.stderr.write(
-                f"\r{self.label} [{'#' * fill}{'.' * (width - fill)}] "
-                f"{100 * frac:5.1f}%  t={t:7.2f}/{self.stop:g} s  {el:6.1f} s"
-            )
+        sim = k * self.h
+        if self.bar is not None:
+            self.bar.update(sim - self.bar.n)
             if k >= n:
-                sys.stderr.write("\n")
+                self.bar.close()
+            return
+        dec = int(10 * frac)
+        if dec > self.last_decile:
+            self.last_decile = dec
+            el = time.perf_counter() - self.start
+            eta = el * (1 - frac) / frac if frac > 0 else math.nan
+            sys.stderr.write(
+                f"{self.label}: {100 * frac:3.0f}%  t={self.t0 + sim:.2f}/{self.stop:g} s  "
+                f"({el:.1f} s, ETA {eta:.0f} s)\n"
+            )
             sys.stderr.flush()
-        else:
-            dec = int(10 * frac)
-            if dec > self.last_decile:
-                self.last_decile = dec
-                sys.stderr.write(
-                    f"{self.label}: {100 * frac:3.0f}%  t={t:.2f}/{self.stop:g} s  ({el:.1f} s)\n"
-                )
-                sys.stderr.flush()
 
 
 def _note(msg: str) -> None:
@@ -141,17 +156,36 @@ def cmd_run(args: argparse.Namespace) -> int:
         record_every=args.record_every,
         plots=not args.no_plots,
         step_timeout=args.step_timeout,
+        tracking=TrackingRules(args.tracking_eos, args.tracking_psi, args.tracking_recovery),
+        command=["uavcosim", *args.argv],
     )
 
-    def start(system: System, out_dir: Path) -> Progress:
+    def start(system: System, out_dir: Path) -> Progress | None:
+        # before the first FMU call: parameters against the FMUs, memory (exit 2); the
+        # results folder is still the run's .partial one, removed on this refusal
+        from .preflight import check_system
+
+        check_system(system, args.record_every)
+        if args.quiet:
+            return None
         _note(
             f"running {system.name}: {system.algorithm}, h = {system.step:g} s, "
             f"0-{system.stop_time:g} s -> {out_dir}"
         )
         return Progress("simulating", system.stop_time, system.start_time, system.step)
 
-    done = run(req, start=start, note=_note)
-    _print_summary(done.summary, done.out_dir)
+    done = run(req, start=start, note=None if args.quiet else _note)
+    if args.quiet:
+        print(
+            f"outcome: {done.summary['outcome']['status']}, tracking: "
+            f"{done.summary.get('tracking', {}).get('status')}; results: {done.out_dir}"
+        )
+    else:
+        _print_summary(done.summary, done.out_dir)
+    if args.verbose:
+        for inst, msgs in done.result.messages.items():
+            for m in msgs:
+                print(f"[{inst}] {' '.join(m.split())}")
     return done.exit_status
 
 
@@ -172,11 +206,9 @@ def _print_headline(m: dict[str, Any]) -> None:
     if evs:
         missed = [e for e in evs if e.get("recovery_time") is None]
         if missed:
-            print(
-                "recovered into the 0.1 m band after every event: no (not after "
-                + ", ".join(f"{e['time']:g} s" for e in missed)
-                + ")"
-            )
+            shown = ", ".join(f"{e['time']:g} s" for e in missed[:MAX_LISTED])
+            more = f" and {len(missed) - MAX_LISTED} more" if len(missed) > MAX_LISTED else ""
+            print(f"recovered into the 0.1 m band after every event: no (not after {shown}{more})")
         else:
             print(
                 f"recovered into the 0.1 m band after every event: yes (longest "
@@ -201,6 +233,19 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
     if o["status"] != "completed":
         line += f" at t = {o['time']:.3f} s: {o['reason']}"
     print(line)
+    v = summary.get("tracking")
+    if isinstance(v, dict):
+        r = v.get("rules", {})
+        print(
+            f"tracking: {v['status']} (end of segment < {r.get('eos_pos')} m, "
+            f"{r.get('eos_psi')} rad; recovery <= {r.get('recovery')} s)"
+        )
+        for item in v.get("failed", [])[:8]:
+            print(f"  missed: {item}")
+        if len(v.get("failed", [])) > 8:
+            print(f"  ... and {len(v['failed']) - 8} more (summary.json)")
+        for item in v.get("not_scored", []):
+            print(f"  not scored: {item}")
     tds = o.get("touchdowns")
     if tds:
         fastest = max(tds, key=lambda td: td["speed"])
@@ -296,6 +341,14 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_info(args: argparse.Namespace) -> int:
+    from .app.info import describe, format_info
+
+    d = describe(args.target, Path(args.fmu_dir), note=_note)
+    print(json.dumps(d, indent=1, default=str) if args.json else format_info(d))
+    return 0
+
+
 def cmd_host_env(args: argparse.Namespace) -> int:
     from .interop import host_env
 
@@ -319,6 +372,42 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from .campaign.api import run_campaign
+    from .campaign.spec import load_spec
+
+    overrides = {"n": args.n, "seed": args.seed, "step": args.step, "stop_time": args.stop_time}
+    if args.controllers:
+        overrides["controllers"] = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    done = run_campaign(
+        load_spec(args.spec, overrides),
+        Path(args.out),
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        keep_timeseries=args.keep_timeseries,
+        progress=not args.no_progress,
+        fmu_dir=Path(args.fmu_dir),
+        recycle_after=args.recycle_after,
+        note=_note,
+    )
+    t = done.table
+    print(f"flew {done.ran} runs in {done.wall_time:.1f} s ({done.skipped} finished before)")
+    for c in done.spec.controllers:
+        n = t[t["controller"] == c]["outcome"].value_counts()
+        print(f"{c}: " + ", ".join(f"{n.get(k, 0)} {k}" for k in ("completed", "crashed", "error")))
+    print(f"results: {done.out / 'cases.parquet'}")
+    try:
+        from .campaign.report import write_report
+    except ModuleNotFoundError as e:
+        if e.name != "orchestration.campaign.report":
+            raise
+        print("report: not available")
+    else:
+        print(f"report: {write_report(t, done.out, done.spec_info)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``uavcosim`` parser with every subcommand."""
     from .build import DEFAULT_FMU_DIR
@@ -335,6 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Fault-tolerant quadrotor control as an FMI 2.0 "
         "co-simulation (QANFTC / SOSMC / PID).",
     )
+    from .provenance import version
+
+    p.add_argument("--version", action="version", version=f"uavcosim {version()}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     b = sub.add_parser("build", help="build and validate the FMUs")
@@ -381,6 +473,29 @@ def build_parser() -> argparse.ArgumentParser:
         "--record-every", type=_positive_int, default=1, help="record one row every N steps [1]"
     )
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    loud = r.add_mutually_exclusive_group()
+    loud.add_argument(
+        "-q", "--quiet", action="store_true", help="print one line: outcome and folder"
+    )
+    loud.add_argument("-v", "--verbose", action="store_true", help="also print the FMU logs")
+    r.add_argument(
+        "--tracking-eos",
+        type=_positive_float,
+        default=EOS_POS,
+        help=f"tracking verdict: end-of-segment bound on the mean |error| [m] [{EOS_POS:g}]",
+    )
+    r.add_argument(
+        "--tracking-psi",
+        type=_positive_float,
+        default=EOS_PSI,
+        help=f"tracking verdict: end-of-segment bound in psi [rad] [{EOS_PSI:g}]",
+    )
+    r.add_argument(
+        "--tracking-recovery",
+        type=_positive_float,
+        default=RECOVERY,
+        help=f"tracking verdict: time to re-enter the band after an event [s] [{RECOVERY:g}]",
+    )
     r.set_defaults(func=cmd_run)
 
     c = sub.add_parser("compare", help="fly several controllers on one scenario; one report")
@@ -429,6 +544,12 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
     e.set_defaults(func=cmd_export)
 
+    inf = sub.add_parser("info", help="ports and parameters of an FMU or a project model")
+    inf.add_argument("target", help="an FMU file, a model (QANFTC, ...) or a controller key")
+    inf.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
+    inf.add_argument("--json", action="store_true", help="print JSON instead of a listing")
+    inf.set_defaults(func=cmd_info)
+
     he = sub.add_parser("host-env", help="environment a non-Python FMI host needs (shell)")
     he.set_defaults(func=cmd_host_env)
 
@@ -443,6 +564,34 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--track", choices=tuple(TRACKS), default=DEFAULT_TRACK, help=track_help)
     rp.set_defaults(func=cmd_reproduce)
 
+    from .campaign.defaults import DEFAULT_RECYCLE_AFTER
+    from .campaign.spec import builtin_specs
+
+    ca = sub.add_parser("campaign", help="many sampled fault cases per controller, on Dask")
+    ca.add_argument("--spec", required=True, help=f"{' | '.join(builtin_specs())} | FILE")
+    ca.add_argument("--out", required=True, help="campaign folder (empty, or --resume)")
+    where = ca.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, help="local worker processes [CPUs]")
+    where.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://...)")
+    ca.add_argument("--resume", action="store_true", help="continue the campaign in --out")
+    ca.add_argument(
+        "--keep-timeseries", action="store_true", help="also keep each run's time series"
+    )
+    ca.add_argument("--n", type=_positive_int, help="number of cases [the spec's]")
+    ca.add_argument("--seed", type=int, help="campaign seed [the spec's]")
+    ca.add_argument("--step", type=_positive_float, help="communication step [s] [the spec's]")
+    ca.add_argument("--stop-time", type=_positive_float, help="stop time [s] [the spec's]")
+    ca.add_argument("--controllers", help="comma-separated names or FMU paths [the spec's]")
+    ca.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
+    ca.add_argument(
+        "--recycle-after",
+        type=_positive_int,
+        default=DEFAULT_RECYCLE_AFTER,
+        help=f"replace a worker process after N cases [{DEFAULT_RECYCLE_AFTER}]",
+    )
+    ca.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ca.set_defaults(func=cmd_campaign)
+
     v = sub.add_parser("validate", help="fmpy validation and port-contract check of FMUs")
     v.add_argument("fmus", nargs="*", help="FMU files (default: every project FMU, built)")
     v.set_defaults(func=cmd_validate)
@@ -452,7 +601,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Parse ``argv``, run the subcommand; the exit status (see the module doc)."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.argv = argv
     try:
         return int(args.func(args))
     except UavCosimError as e:

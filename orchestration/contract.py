@@ -17,7 +17,7 @@ from components.reference_fmu.schedule import ReferenceSchedule
 from components.sensor_fmu.sensor import SensorModel
 
 from .errors import UavCosimError
-from .modeldesc import variable_attributes
+from .modeldesc import read_description, variable_attributes
 
 
 @dataclass(frozen=True)
@@ -45,15 +45,14 @@ CONTRACTS: dict[str, dict[str, Port]] = {
 }
 
 
-def contract_diff(fmu: Path | str, role: str = "controller") -> list[str]:
+def contract_diff(fmu: Path | str, role: str = "controller", where: str | None = None) -> list[str]:
     """Differences between an FMU's ports and the ``role`` contract (empty: conforms).
 
     Lines start with ``missing``, ``extra`` or ``mismatch``. Outputs named ``diag.*`` are
-    allowed extras for a controller; parameters are never part of the contract.
+    allowed extras for a controller; parameters are never part of the contract. An FMU
+    that cannot be read raises a ``UavCosimError`` starting with ``where``.
     """
-    from fmpy import read_model_description
-
-    md = read_model_description(str(fmu), validate=False)
+    md = read_description(fmu, where or f"{role} FMU")
     want = CONTRACTS[role]
     have = {v.name: v for v in md.modelVariables if v.causality in ("input", "output")}
     lines = []
@@ -81,7 +80,7 @@ def contract_diff(fmu: Path | str, role: str = "controller") -> list[str]:
 
 def require_controller_contract(fmu: Path | str, what: str) -> None:
     """Refuse (``UavCosimError`` with the readable diff) a controller FMU off the contract."""
-    diff = contract_diff(fmu, "controller")
+    diff = contract_diff(fmu, "controller", what)
     if diff:
         raise UavCosimError(
             f"{what} {fmu}: the FMU does not honour the controller port "

@@ -14,6 +14,12 @@ class SystemFileError(UavCosimError):
     """A malformed system description or scenario file."""
 
 
+class InputFileError(SystemFileError):
+    """A file refused before it is parsed: missing, not a regular file (a directory, a
+    FIFO, a device), over a size or nesting limit, or an archive that is no FMU or a zip
+    bomb (the limits are in :mod:`orchestration.inputs`)."""
+
+
 class FmuCallError(UavCosimError):
     """An FMU call failed; carries the instance, the time and the FMU's own messages."""
 

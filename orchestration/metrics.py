@@ -185,6 +185,10 @@ def tracking_errors(df: pd.DataFrame) -> dict[str, np.ndarray]:
     return e
 
 
+class _Normalised(list):
+    """The list :func:`normalise_events` returns; given back to it, it is returned as is."""
+
+
 def normalise_events(events: Any) -> list[tuple[float, str]]:
     """Bring an event list to ``[(time [s], label), ...]``, sorted, one entry per time.
 
@@ -204,6 +208,8 @@ def normalise_events(events: Any) -> list[tuple[float, str]]:
     """
     if events is None:
         return []
+    if type(events) is _Normalised:  # already normalised (summarize passes its list on)
+        return _Normalised(events)
     if isinstance(events, Mapping):
         items: Iterable[Any] = [(t, lab) for lab, t in events.items()]
     else:
@@ -212,7 +218,9 @@ def normalise_events(events: Any) -> list[tuple[float, str]]:
     for ev in items:
         label = None
         t: Any
-        if isinstance(ev, numbers.Real):
+        if type(ev) is tuple and len(ev) == 2:  # (t, label), the common case, first
+            t, label = ev
+        elif isinstance(ev, numbers.Real):
             t = ev
         elif isinstance(ev, Mapping):
             t = ev.get("time", ev.get("t"))
@@ -233,14 +241,26 @@ def normalise_events(events: Any) -> list[tuple[float, str]]:
             raise MetricsError(f"event {ev!r} has a non-finite time")
         out.append((tf, str(label) if label is not None else f"t={tf:g} s"))
     out.sort(key=lambda e: e[0])
-    merged: list[tuple[float, str]] = []
+    return _merge_close(out)
+
+
+def _merge_close(out: list[tuple[float, str]]) -> list[tuple[float, str]]:
+    """Merge the sorted ``(t, label)`` within 1e-9 s of a group's first time (labels once,
+    in order, joined with `` + ``)."""
+    groups: list[tuple[float, list[str]]] = []  # time, its distinct labels in order
+    parts: set[str] = set()  # the " + " parts of the last group's labels
     for t, lab in out:
-        if merged and abs(t - merged[-1][0]) <= 1e-9:
-            if lab not in merged[-1][1].split(" + "):
-                merged[-1] = (merged[-1][0], merged[-1][1] + " + " + lab)
+        if groups and abs(t - groups[-1][0]) <= 1e-9:
+            labels = groups[-1][1]
+            if not parts:
+                parts.update(labels[0].split(" + "))
+            if lab not in parts:
+                labels.append(lab)
+                parts.update(lab.split(" + "))
         else:
-            merged.append((t, lab))
-    return merged
+            groups.append((t, [lab]))
+            parts.clear()
+    return _Normalised((t, " + ".join(labels)) for t, labels in groups)
 
 
 # --------------------------------------------------------------------------- segments
@@ -276,7 +296,9 @@ def _segment_index_ranges(df: pd.DataFrame) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(starts, ends)]
 
 
-def end_of_segment_errors(df: pd.DataFrame, window: float = 1.0) -> list[dict[str, Any]]:
+def end_of_segment_errors(
+    df: pd.DataFrame, window: float = 1.0, last_segment_cut: bool = False
+) -> list[dict[str, Any]]:
     """Largest tracking error at the end of each reference segment.
 
     Definition: for a segment ``[t_start, t_end)`` the rows with
@@ -290,6 +312,9 @@ def end_of_segment_errors(df: pd.DataFrame, window: float = 1.0) -> list[dict[st
         Result table (``time``, ``reference.*_ref``, ``plant.{x,y,z,psi}``).
     window : float, default 1.0
         Length [s] of the evaluation window at the end of each segment.
+    last_segment_cut : bool, default False
+        The data end before the last segment does (a later set-point is scheduled): that
+        segment never reached its end and is marked ``partial``.
 
     Returns
     -------
@@ -297,7 +322,9 @@ def end_of_segment_errors(df: pd.DataFrame, window: float = 1.0) -> list[dict[st
         Per segment: ``t_start``, ``t_end``, ``window_start`` [s], and ``x``, ``y``, ``z``,
         ``pos`` [m], ``psi`` [rad]; ``mean`` holds the same keys for the mean of ``|e_a|``
         over the window (``pos`` = the largest of the three position means), the figure
-        that sensor noise does not inflate.
+        that sensor noise does not inflate; ``partial`` is True for a segment shorter
+        than ``window`` or cut by the end of the data (``last_segment_cut``), which the
+        headline leaves out.
     """
     if not window > 0:
         raise MetricsError(f"end-of-segment window must be positive, got {window!r} s")
@@ -305,12 +332,17 @@ def end_of_segment_errors(df: pd.DataFrame, window: float = 1.0) -> list[dict[st
     tol = _tol(_step_of(t))
     e = tracking_errors(df)
     absx = {a: np.abs(e[a]) for a in AXES}
-    rows = []
+    rows: list[dict[str, Any]] = []
     for (i0, i1), (ts, te) in zip(_segment_index_ranges(df), segments(df)):
         seg_t = t[i0:i1]
         w0 = max(te - window, ts)
         j0 = i0 + int(np.searchsorted(seg_t, w0 - tol, side="left"))
-        row: dict[str, Any] = {"t_start": ts, "t_end": te, "window_start": float(t[j0])}
+        row: dict[str, Any] = {
+            "t_start": ts,
+            "t_end": te,
+            "window_start": float(t[j0]),
+            "partial": bool(te - ts < window - tol),
+        }
         for a in AXES:
             row[a] = _nanmax(absx[a][j0:i1])
         row["pos"] = _nanmax(np.array([row["x"], row["y"], row["z"]]))
@@ -318,6 +350,8 @@ def end_of_segment_errors(df: pd.DataFrame, window: float = 1.0) -> list[dict[st
         mean["pos"] = _nanmax(np.array([mean["x"], mean["y"], mean["z"]]))
         row["mean"] = mean
         rows.append(row)
+    if last_segment_cut and rows:
+        rows[-1]["partial"] = True
     return rows
 
 
@@ -357,12 +391,54 @@ def tracking_metrics(df: pd.DataFrame) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- steps
-def _window_end_index(t: np.ndarray, t0: float, stops: Sequence[float], tol: float) -> int:
-    """Exclusive row index of the first stop time strictly after ``t0`` (else ``n``)."""
-    later = [s for s in stops if s > t0 + tol]
-    if not later:
-        return len(t)
-    return int(np.searchsorted(t, min(later) - tol, side="left"))
+def _window_end_indices(t: np.ndarray, t0: np.ndarray, stops: np.ndarray, tol: float) -> np.ndarray:
+    """Exclusive row index of the first stop time strictly after each ``t0 + tol`` (else
+    ``n``); ``stops`` sorted ascending."""
+    j = np.searchsorted(stops, t0 + tol, side="right")
+    if not len(stops):
+        return np.full(len(t0), len(t), dtype=np.intp)
+    later = stops[np.minimum(j, len(stops) - 1)]
+    return np.where(j < len(stops), np.searchsorted(t, later - tol, side="left"), len(t))
+
+
+def _window_end_index(t: np.ndarray, t0: float, stops: np.ndarray, tol: float) -> int:
+    """Exclusive row index of the first stop time strictly after ``t0`` (else ``n``);
+    ``stops`` sorted ascending."""
+    return int(_window_end_indices(t, np.array([t0], dtype=float), stops, tol)[0])
+
+
+def _window_first(a: np.ndarray, i0: np.ndarray, i1: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The first index ``j`` in each window ``[i0[k], i1[k])`` with ``a[j] == v[k]`` (-1:
+    none), as :func:`numpy.nanargmax` finds the peak a window's ``v`` is the maximum of."""
+    lengths = i1 - i0
+    total = int(lengths.sum())
+    if total > 4 * (len(a) + len(i0)):  # windows overlapping a lot: one at a time
+        return np.array(
+            [i + int(np.argmax(a[i:k] == x)) if np.any(a[i:k] == x) else -1
+             for i, k, x in zip(i0.tolist(), i1.tolist(), v.tolist())],
+            dtype=np.intp,
+        )  # fmt: skip
+    starts = np.cumsum(lengths) - lengths  # each window's offset in the concatenation
+    rows = np.arange(total) - np.repeat(starts - i0, lengths)
+    hits = np.flatnonzero(a[rows] == np.repeat(v, lengths))  # NaN equals nothing
+    if not len(hits):
+        return np.full(len(i0), -1, dtype=np.intp)
+    first = hits[np.minimum(np.searchsorted(hits, starts), len(hits) - 1)]
+    found = (first >= starts) & (first < starts + lengths)
+    return np.where(found, rows[first], -1)
+
+
+def _window_max(a: np.ndarray, i0: np.ndarray, i1: np.ndarray) -> np.ndarray:
+    """The largest non-NaN value of each window ``a[i0[k]:i1[k]]`` (NaN if none).
+
+    The windows are non-empty with ``i0`` and ``i1`` ascending, so the one ``reduceat``
+    pass over ``[i0_0, i1_0, i0_1, i1_1, ...]`` touches each row a bounded number of times.
+    """
+    if not len(i0):
+        return np.empty(0)
+    idx = np.empty(2 * len(i0), dtype=np.intp)
+    idx[0::2], idx[1::2] = i0, i1
+    return np.fmax.reduceat(np.append(a, np.nan), idx)[0::2]
 
 
 def _settling(dev: np.ndarray, t: np.ndarray, t0: float, band: float) -> float | None:
@@ -427,7 +503,7 @@ def step_metrics(
     ref = _references(df)
     y = np.column_stack([_col(df, PLANT_COLUMNS[a]) for a in AXES])
     ranges = _segment_index_ranges(df)
-    stops = [t[i0] for i0, _ in ranges[1:]] + [te for te, _ in normalise_events(events)]
+    stops = np.sort([t[i0] for i0, _ in ranges[1:]] + [te for te, _ in normalise_events(events)])
     out = []
     for k, (i0, _i1) in enumerate(ranges):
         old = y[0] if k == 0 else ref[i0 - 1]
@@ -513,7 +589,9 @@ def recovery_times(
     list of dict
         Per event: ``time``, ``label``, ``window_end`` [s], ``peak_abs`` (dict per axis),
         ``peak_inf``, ``peak_norm`` [m], ``peak_time`` [s, absolute], ``left_band`` (bool),
-        ``recovery_time`` [s or None], ``recovered`` (bool), ``band`` [m].
+        ``recovery_time`` [s or None], ``recovered`` (bool), ``band`` [m], and
+        ``window_at_data_end`` (bool: the window was closed by the end of the data, not by
+        a next event or segment start).
     """
     if not band > 0:
         raise MetricsError(f"recovery band must be positive, got {band!r} m")
@@ -526,12 +604,25 @@ def recovery_times(
     enorm = np.sqrt(np.sum(epos**2, axis=1))
     if segment_starts is None:
         segment_starts = [float(t[i0]) for i0, _ in _segment_index_ranges(df)[1:]]
-    stops = [float(x) for x in segment_starts] + [te for te, _ in ev]
+    times = np.array([te for te, _ in ev], dtype=float)
+    stops = np.sort(np.array([float(x) for x in segment_starts] + list(times), dtype=float))
+    # every window at once: [i0, i1) per event, then one vectorised pass per quantity
+    first = np.searchsorted(t, times - tol, side="left")
+    has = first < len(t)
+    i0s = first[has]
+    i1s = np.maximum(_window_end_indices(t, times[has], stops, tol), i0s + 1)
+    peak_abs = {a: _window_max(np.abs(e[a]), i0s, i1s).tolist() for a in AXES}
+    peak_inf = _window_max(einf, i0s, i1s)
+    peak_norm = _window_max(enorm, i0s, i1s).tolist()
+    peak_at = _window_first(einf, i0s, i1s, peak_inf).tolist()  # where e_inf peaks first
+    outside = ~(einf <= band)  # NaN counts as outside
+    last_out = np.maximum.accumulate(np.where(outside, np.arange(len(t)), -1))
+    k_out = last_out[i1s - 1] if len(i1s) else i1s  # the last row outside the band
     out = []
-    for te, label in ev:
+    j = 0
+    for (te, label), inside in zip(ev, has.tolist()):
         row: dict[str, Any] = {"time": te, "label": label, "band": band}
-        i0 = int(np.searchsorted(t, te - tol, side="left"))
-        if i0 >= len(t):
+        if not inside:
             row.update(
                 {
                     "window_end": None,
@@ -542,25 +633,25 @@ def recovery_times(
                     "left_band": None,
                     "recovery_time": None,
                     "recovered": False,
+                    "window_at_data_end": True,
                 }
             )
             out.append(row)
             continue
-        i1 = max(_window_end_index(t, te, stops, tol), i0 + 1)
-        sl = slice(i0, i1)
-        w_inf = einf[sl]
+        i0, i1, k, p_inf = int(i0s[j]), int(i1s[j]), int(k_out[j]), float(peak_inf[j])
         row["window_end"] = float(t[i1]) if i1 < len(t) else float(t[-1])
-        row["peak_abs"] = {a: _nanmax(np.abs(e[a][sl])) for a in AXES}
-        row["peak_inf"] = _nanmax(w_inf)
-        row["peak_norm"] = _nanmax(enorm[sl])
-        row["peak_time"] = (
-            float(t[i0 + int(np.nanargmax(w_inf))]) if np.isfinite(row["peak_inf"]) else None
-        )
-        rec = _settling(w_inf, t[sl], te, band)
-        row["left_band"] = bool(np.any(~(w_inf <= band)))
+        row["window_at_data_end"] = bool(i1 >= len(t))
+        row["peak_abs"] = {a: peak_abs[a][j] for a in AXES}
+        row["peak_inf"] = p_inf
+        row["peak_norm"] = peak_norm[j]
+        row["peak_time"] = float(t[peak_at[j]]) if np.isfinite(p_inf) else None
+        # back in the band from the row after the last one outside it (see _settling)
+        rec = 0.0 if k < i0 else (None if k == i1 - 1 else float(t[k + 1] - te))
+        row["left_band"] = k >= i0
         row["recovery_time"] = rec
         row["recovered"] = rec is not None
         out.append(row)
+        j += 1
     return out
 
 
@@ -770,6 +861,7 @@ def summarize(
     band_abs: float = 0.1,
     f_max: float | None = None,
     recovery_frame: pd.DataFrame | None = None,
+    last_segment_cut: bool = False,
 ) -> dict[str, Any]:
     """All metrics of one run as a JSON-serialisable dict.
 
@@ -794,6 +886,8 @@ def summarize(
     recovery_frame : pandas.DataFrame, optional
         The table whose reference columns the recovery is measured against (shaped
         references), with the segments of ``df`` (the set-points); default ``df``.
+    last_segment_cut : bool, default False
+        The data end before the last reference segment does (:func:`end_of_segment_errors`).
 
     Returns
     -------
@@ -818,7 +912,7 @@ def summarize(
                 "reference": {a: float(ref[i0, j]) for j, a in enumerate(AXES)},
             }
         )
-    eos = end_of_segment_errors(df, window)
+    eos = end_of_segment_errors(df, window, last_segment_cut)
     if recovery_frame is None:
         rec = recovery_times(df, ev, band) if ev else []
     else:
@@ -828,11 +922,13 @@ def summarize(
     effort = control_effort(df, h) if have_u else None
     thrust = thrust_extremes(df, h, f_max)
     rec_times = [r["recovery_time"] for r in rec]
+    scored = [r for r in eos if not r["partial"]]
     headline = {
-        "end_of_segment_pos_max": _nanmax(np.array([r["pos"] for r in eos])),
-        "end_of_segment_psi_max": _nanmax(np.array([r["psi"] for r in eos])),
-        "end_of_segment_mean_pos_max": _nanmax(np.array([r["mean"]["pos"] for r in eos])),
-        "end_of_segment_mean_psi_max": _nanmax(np.array([r["mean"]["psi"] for r in eos])),
+        "end_of_segment_pos_max": _nanmax(np.array([r["pos"] for r in scored])),
+        "end_of_segment_psi_max": _nanmax(np.array([r["psi"] for r in scored])),
+        "end_of_segment_mean_pos_max": _nanmax(np.array([r["mean"]["pos"] for r in scored])),
+        "end_of_segment_mean_psi_max": _nanmax(np.array([r["mean"]["psi"] for r in scored])),
+        "end_of_segment_partial": [r["t_start"] for r in eos if r["partial"]],
         "all_recovered": all(r["recovered"] for r in rec) if rec else None,
         "recovery_time_max": (
             max(rec_times) if rec and all(x is not None for x in rec_times) else None

@@ -6,19 +6,78 @@ from pathlib import Path
 from typing import Any
 
 from .errors import UavCosimError
+from .inputs import check_fmu
+
+# fmi2Integer is a 32-bit signed int (FMI 2.0, section 2.1.2): an Integer parameter holds
+# only these values, a larger one would be truncated by the C call that sets it
+FMI2_INTEGER_RANGE = (-(2**31), 2**31 - 1)
+
+
+def read_description(fmu: Path | str, where: str, error: type[UavCosimError] = UavCosimError):
+    """fmpy's model description of the FMU ``fmu``; ``error`` naming ``where`` if unreadable.
+
+    The file is checked first (:func:`orchestration.inputs.check_fmu`: a regular file, a
+    zip within the archive limits, with a ``modelDescription.xml``), so that fmpy never
+    opens a device or inflates a zip bomb; that refusal is an ``InputFileError``.
+    """
+    from fmpy import read_model_description
+
+    check_fmu(fmu, where)
+    try:
+        return read_model_description(str(fmu), validate=False)
+    except Exception as e:  # noqa: BLE001 - fmpy raises many types for a broken archive
+        detail = " ".join(str(e).split())
+        raise error(f"{where}: cannot read the FMU {fmu}: {detail}") from None
 
 
 def read_cosim_description(fmu: Path | str, where: str, error: type[UavCosimError] = UavCosimError):
-    """fmpy's model description of a Co-Simulation FMU; ``error`` naming ``where`` if not."""
-    from fmpy import read_model_description
-
-    try:
-        md = read_model_description(str(fmu), validate=False)
-    except Exception as e:  # noqa: BLE001 - fmpy raises many types for a broken archive
-        raise error(f"{where}: cannot read the FMU {fmu}: {e}") from None
+    """:func:`read_description` of a Co-Simulation FMU; ``error`` naming ``where`` if not."""
+    md = read_description(fmu, where, error)
     if md.coSimulation is None:
         raise error(f"{where}: {fmu} is not a Co-Simulation FMU")
     return md
+
+
+PYTHONFMU_MODULE_FILE = "resources/slavemodule.txt"  # names a PythonFMU's slave module
+
+
+def check_runnable(
+    fmu: Path | str, md, where: str, error: type[UavCosimError] = UavCosimError
+) -> None:
+    """Refuse a Co-Simulation FMU that this host cannot run, before it is unpacked.
+
+    Refused: no binary for this platform (``binaries/<platform>/<modelIdentifier>.so``),
+    a member whose data is corrupt (CRC), or a PythonFMU archive whose slave module is
+    missing from ``resources/`` (pythonfmu's binary crashes the host process on that).
+    ``md`` is the FMU's model description (:func:`read_cosim_description`).
+    """
+    import zipfile
+    import zlib
+
+    from fmpy import platform, sharedLibraryExtension
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            names = set(z.namelist())
+            bad = z.testzip()
+            module = (
+                z.read(PYTHONFMU_MODULE_FILE).decode("utf-8", "replace").strip()
+                if PYTHONFMU_MODULE_FILE in names
+                else None
+            )
+    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError) as e:
+        raise error(f"{where}: {fmu}: a corrupt archive: {e}") from None
+    if bad is not None:
+        raise error(f"{where}: {fmu}: the archive member {bad!r} is corrupt")
+    lib = f"binaries/{platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+    if lib not in names:
+        raise error(f"{where}: {fmu}: no binary for this platform ({lib})")
+    if (md.generationTool or "").startswith("PythonFMU"):
+        if module is None or f"resources/{module}.py" not in names:
+            raise error(
+                f"{where}: {fmu}: a PythonFMU archive without its slave module "
+                f"({PYTHONFMU_MODULE_FILE} and resources/<module>.py)"
+            )
 
 
 def feedthrough(md) -> dict[str, set[str]]:

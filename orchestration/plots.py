@@ -4,8 +4,11 @@ Every ``plot_*`` function takes ``runs``: one result :class:`pandas.DataFrame` (
 :mod:`orchestration.metrics` for the columns) or a mapping ``{label: DataFrame}`` whose runs
 are overlaid, one colour per run (QANFTC blue, SOSMC red, PID green, others from the
 ``tab10`` cycle), so that a comparison report reuses the same functions. Event times are
-drawn as grey dashed vertical lines with their labels. Each line is reduced to at most
-``max_points`` points by a min/max decimation that keeps the envelope of chattering signals.
+drawn as grey dashed vertical lines tagged E1, E2, ... with their key under the figure;
+legends sit outside the traces; the control and thrust figures zoom on the bulk of their
+signals when rare spikes would flatten them, and mark the clipped extremes. Each line is
+reduced to at most ``max_points`` points by a min/max decimation that keeps the envelope of
+chattering signals.
 
 The figures follow the paper: :func:`plot_positions` is Fig. 1 (x, y, z vs reference),
 :func:`plot_controls` is Fig. 2 (u1..u4), :func:`plot_trajectory_3d` is Fig. 3 (3D path
@@ -138,32 +141,79 @@ def _line(ax, df: pd.DataFrame, col: str, max_points: int, **kw) -> bool:
 
 
 def _draw_events(axes: Sequence[Any], events: list[tuple[float, str]]) -> None:
-    """Dashed vertical lines on every axis; the labels on the top one."""
+    """Dashed vertical lines on every axis, tagged ``E1``, ``E2``, ... above the top one;
+    the key (tag, time, label) sits under the figure, off the traces."""
     for ax in axes:
         for te, _ in events:
             ax.axvline(te, color="0.45", ls="--", lw=0.8, zorder=0)
-    if axes and events:
-        top = axes[0]
-        tr = blended_transform_factory(top.transData, top.transAxes)
-        for te, lab in events:
-            top.text(
-                te,
-                0.97,
-                lab,
-                transform=tr,
-                rotation=90,
-                ha="right",
-                va="top",
-                fontsize=7,
-                color="0.25",
-                clip_on=True,
-                zorder=10,
-                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.75),
-            )
+    if not (axes and events):
+        return
+    top = axes[0]
+    tr = blended_transform_factory(top.transData, top.transAxes)
+    for i, (te, _lab) in enumerate(events, start=1):
+        top.text(te, 1.01, f"E{i}", transform=tr, ha="center", va="bottom", fontsize=7,
+                 color="0.25", clip_on=False)  # fmt: skip
+    items = [f"E{i} {te:g} s: {lab}" for i, (te, lab) in enumerate(events, start=1)]
+    lines, cur = [], ""
+    for it in items:  # the key under the figure, wrapped
+        if cur and len(cur) + len(it) > 140:
+            lines.append(cur)
+            cur = ""
+        cur = f"{cur}    {it}" if cur else it
+    lines.append(cur)
+    top.get_figure().supxlabel("\n".join(lines), fontsize=7, color="0.25")
+
+
+def _outside_legend(ax) -> None:
+    """The axis legend, if any, outside the plot area on the right (never over a trace)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=7,
+                  frameon=False)  # fmt: skip
+
+
+ROBUST_PERCENTILES = (0.5, 99.5)
+"""Percentiles [%] of a signal that set the y-range of the control and thrust figures."""
+ROBUST_SPAN_RATIO = 1.6
+"""Clip the y-range when the full range is more than this many times the robust one."""
+
+
+def _robust_ylim(ax, values: Sequence[np.ndarray], unit: str) -> None:
+    """Zoom ``ax`` on the bulk of ``values`` when rare spikes would flatten it; mark the
+    clipped extremes with triangles at the edge and write their peak values."""
+    finite = [v[np.isfinite(v)] for v in values]
+    allv = np.concatenate(finite) if finite else np.array([])
+    if allv.size < 10:
+        return
+    lo, hi = np.percentile(allv, ROBUST_PERCENTILES)
+    vmin, vmax = float(allv.min()), float(allv.max())
+    span = max(hi - lo, 1e-9)
+    if (vmax - vmin) <= ROBUST_SPAN_RATIO * span:
+        return
+    pad = 0.25 * span
+    y0, y1 = lo - pad, hi + pad
+    ax.set_ylim(y0, y1)
+    notes = []
+    if vmax > y1:
+        notes.append(f"max {vmax:.4g} {unit}")
+    if vmin < y0:
+        notes.append(f"min {vmin:.4g} {unit}")
+    for line in list(ax.get_lines()):
+        t, y = line.get_xdata(), line.get_ydata()
+        if len(t) != len(y) or not len(y):
+            continue
+        t, y = np.asarray(t, float), np.asarray(y, float)
+        for mask, edge, marker in ((y > y1, y1, "^"), (y < y0, y0, "v")):
+            if mask.any():
+                tt = t[mask][:: max(1, int(mask.sum()) // 40)]
+                ax.plot(tt, np.full(tt.shape, edge), ls="", marker=marker, ms=4,
+                        color=line.get_color(), clip_on=False, zorder=6)  # fmt: skip
+    ax.text(0.005, 0.02, "clipped view: " + ", ".join(notes), transform=ax.transAxes,
+            fontsize=6.5, color="0.3", va="bottom",
+            bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="0.8", alpha=0.85))  # fmt: skip
 
 
 def _new_figure(nrows: int, height: float, title: str | None, sharex: bool = True):
-    fig = Figure(figsize=(8.5, height), layout="constrained")
+    fig = Figure(figsize=(10.0, height), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, 1, sharex=sharex, squeeze=False)[:, 0]
     if title:
@@ -203,13 +253,15 @@ def _stacked(
     height_per_row=2.3,
     dashed=None,
     zero_line=False,
+    robust=False,
 ) -> Path:
     """Shared body of the time-series figures.
 
     ``rows`` is a list of ``(column suffix, y label)``; ``ref_cols`` maps a row index to a
     reference column drawn once (black dashed); ``dashed`` maps a row index to a per-run
     column drawn dotted in the run's colour (commanded thrusts, attitude references);
-    ``zero_line`` draws a thin line at 0.
+    ``zero_line`` draws a thin line at 0; ``robust`` zooms each axis on the bulk of its
+    signals and marks the clipped spikes (:func:`_robust_ylim`).
     """
     runs = as_runs(runs)
     events = normalise_events(events)
@@ -246,8 +298,12 @@ def _stacked(
                     label=dashed[i][1] if len(runs) == 1 else f"{lab} {dashed[i][1]}",
                 )
         ax.set_ylabel(ylabel)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="best", fontsize=7, ncol=2, framealpha=0.8)
+        if robust:
+            cols = [col] + ([dashed[i][0]] if dashed and i in dashed else [])
+            vals = [df[c].to_numpy(dtype=float) for df in runs.values() for c in cols if c in df]
+            unit = ylabel[ylabel.find("[") + 1 : ylabel.find("]")] if "[" in ylabel else ""
+            _robust_ylim(ax, vals, unit)
+        _outside_legend(ax)
     if drawn == 0:
         raise PlotError(
             f"no run has any of the columns {[r[0] for r in rows]} (figure {Path(path).name})"
@@ -373,7 +429,14 @@ def plot_controls(
         ("controller.u4", "u4 [N m]"),
     ]
     return _stacked(
-        runs, path, rows, events, title or "Control signals", max_points, height_per_row=2.0
+        runs,
+        path,
+        rows,
+        events,
+        title or "Control signals",
+        max_points,
+        height_per_row=2.0,
+        robust=True,
     )
 
 
@@ -385,7 +448,8 @@ def plot_thrusts(
     *,
     max_points: int = MAX_POINTS,
 ) -> Path:
-    """Rotor thrusts F1..F4 [N]: effective (solid, injector) and commanded (dotted).
+    """Rotor thrusts F1..F4 [N]: applied (solid: the plant's ``F*_applied`` when it has
+    them, else the injector's effective thrust) and commanded (dotted).
 
     Parameters
     ----------
@@ -405,11 +469,16 @@ def plot_thrusts(
     pathlib.Path
         The written file. A thin line marks 0 N (negative thrust is not physical).
     """
-    rows = [(f"injector.F{i}", f"F{i} [N]") for i in range(1, 5)]
+    runs = as_runs(runs)
+    source = (
+        "plant.F{}_applied"
+        if any("plant.F1_applied" in df.columns for df in runs.values())
+        else "injector.F{}"
+    )
+    rows = [(source.format(i), f"F{i} [N]") for i in range(1, 5)]
     dashed: dict[int, tuple[str, str]] | None = {
         i - 1: (f"controller.F{i}_cmd", f"F{i}_cmd") for i in range(1, 5)
     }
-    runs = as_runs(runs)
     if not any(c in df.columns for df in runs.values() for c, _ in rows):
         # a recording without the injector: plot the commands alone
         rows = [(f"controller.F{i}_cmd", f"F{i}_cmd [N]") for i in range(1, 5)]
@@ -419,23 +488,34 @@ def plot_thrusts(
         path,
         rows,
         events,
-        title or "Rotor thrusts (solid: effective, dotted: commanded)",
+        title or "Rotor thrusts (solid: applied, dotted: commanded)",
         max_points,
         dashed=dashed,
         height_per_row=2.0,
         zero_line=True,
+        robust=True,
     )
 
 
+SETPOINT_HOLD = 0.5
+"""Shortest time [s] a reference value must hold to count as a set-point in the 3D figure
+(a shaped reference moves between set-points: its samples in motion are not set-points)."""
+
+
 def _setpoints(df: pd.DataFrame) -> list[tuple[tuple[float, float, float], list[int]]]:
-    """Distinct (x_ref, y_ref, z_ref) set-points in order, with their segment numbers."""
+    """Distinct (x_ref, y_ref, z_ref) set-points in order, with their segment numbers: the
+    reference values held for at least ``SETPOINT_HOLD`` seconds."""
     cols = ["reference.x_ref", "reference.y_ref", "reference.z_ref"]
-    if not all(c in df.columns for c in cols):
+    if not all(c in df.columns for c in cols) or not len(df):
         return []
     r = df[cols].to_numpy(dtype=float)
+    t = df["time"].to_numpy(dtype=float)
     change = np.concatenate(([True], np.any(np.abs(np.diff(r, axis=0)) > 1e-9, axis=1)))
+    starts = np.flatnonzero(change)
+    ends = np.append(t[starts[1:]], t[-1] + (t[-1] - t[-2] if len(t) > 1 else 0.0))
+    held = starts[(ends - t[starts]) >= SETPOINT_HOLD - 1e-9]
     out: list[tuple[tuple[float, float, float], list[int]]] = []
-    for k, row in enumerate(r[change], start=1):
+    for k, row in enumerate(r[held], start=1):
         p = (float(row[0]), float(row[1]), float(row[2]))
         for q, segs in out:
             if np.allclose(q, p):
@@ -499,9 +579,10 @@ def plot_trajectory_3d(
     # ends before the last set-points)
     setpoints = _setpoints(max(runs.values(), key=len))
     for gi, group in enumerate(groups):
-        ax = fig.add_subplot(1, len(groups), gi + 1, projection="3d")
+        # manual z-order (matplotlib's depth sort hides the markers under the stars)
+        ax = fig.add_subplot(1, len(groups), gi + 1, projection="3d", computed_zorder=False)
         for p, segs in setpoints:
-            ax.scatter(*p, marker="*", s=140, color="black", depthshade=False, zorder=5)
+            ax.scatter(*p, marker="*", s=110, color="0.15", depthshade=False, zorder=2)
             ax.text(
                 p[0],
                 p[1],
@@ -516,24 +597,17 @@ def plot_trajectory_3d(
             sub = xyz[::step]
             if len(xyz) and (len(xyz) - 1) % step:
                 sub = np.vstack([sub, xyz[-1]])
-            ax.plot(sub[:, 0], sub[:, 1], sub[:, 2], color=c, lw=1.0, label=lab)
+            ax.plot(sub[:, 0], sub[:, 1], sub[:, 2], color=c, lw=1.0, label=lab, zorder=3)
             fin = xyz[np.all(np.isfinite(xyz), axis=1)]
+            mk = dict(color=c, edgecolor="black", linewidths=0.8, depthshade=False, zorder=7)
             if len(fin):
-                ax.scatter(*fin[0], marker="o", s=30, color=c, depthshade=False)
-                ax.scatter(*fin[-1], marker="s", s=30, color=c, depthshade=False)
+                ax.scatter(*fin[0], marker="o", s=55, **mk)
+                ax.scatter(*fin[-1], marker="s", s=70, **mk)
             t = df["time"].to_numpy(dtype=float)
             for te, _lab in events:
                 k = int(np.searchsorted(t, te - 1e-9))
                 if k < len(t) and np.all(np.isfinite(xyz[k])):
-                    ax.scatter(
-                        *xyz[k],
-                        marker="^",
-                        s=25,
-                        color=c,
-                        edgecolor="black",
-                        linewidths=0.5,
-                        depthshade=False,
-                    )
+                    ax.scatter(*xyz[k], marker="^", s=50, **mk)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
@@ -541,15 +615,16 @@ def plot_trajectory_3d(
             ax.set_title(f"({chr(ord('a') + gi)}) {next(iter(group))}")
         handles, labels = ax.get_legend_handles_labels()
         handles += [
-            Line2D([], [], marker="*", color="black", ls="", ms=10),
-            Line2D([], [], marker="o", color="0.4", ls=""),
-            Line2D([], [], marker="s", color="0.4", ls=""),
+            Line2D([], [], marker="*", color="0.15", ls="", ms=10),
+            Line2D([], [], marker="o", color="0.6", mec="black", ls=""),
+            Line2D([], [], marker="s", color="0.6", mec="black", ls=""),
         ]
         labels += ["set-point", "start", "end"]
         if events:
-            handles.append(Line2D([], [], marker="^", color="0.4", mec="black", ls=""))
+            handles.append(Line2D([], [], marker="^", color="0.6", mec="black", ls=""))
             labels.append("at events " + ", ".join(f"{te:g}" for te, _ in events) + " s")
-        ax.legend(handles, labels, loc="upper left", fontsize=7)
+        ax.legend(handles, labels, loc="upper left", bbox_to_anchor=(0.0, 1.0), fontsize=7,
+                  framealpha=0.9)  # fmt: skip
     return _save(fig, path)
 
 
@@ -583,7 +658,7 @@ _FIGURES: dict[str, _Figure] = {
     ),
     "thrusts": _Figure(
         plot_thrusts,
-        "rotor thrusts (solid: effective, dotted: commanded)",
+        "rotor thrusts (solid: applied, dotted: commanded)",
         "thrusts",
         "Rotor thrusts",
         "Rotor thrusts",

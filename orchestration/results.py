@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import platform
 import sys
 from importlib import metadata
@@ -13,8 +12,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from .provenance import provenance, utc_now
 from .system import System
-from .util import sha256_file, to_jsonable
+from .uav.verdict import TrackingRules, tracking_verdict
+from .util import json_text, sha256_file, to_jsonable
 
 if TYPE_CHECKING:
     from .engine.master import RunResult
@@ -55,7 +56,7 @@ def event_list(system: System) -> list[tuple[float, str]]:
         return []
     from components.fault_fmu.injector import parse_events
 
-    labels: dict[float, list[str]] = {}
+    labels: dict[float, dict[str, None]] = {}  # time -> its distinct labels, in order
     for e in parse_events(sc.get("events", []), sc.get("seed", 0)):
         tg, a, v = e["target"], e["action"], e["value"]
         if tg.startswith("rotor"):
@@ -64,9 +65,7 @@ def event_list(system: System) -> list[tuple[float, str]]:
             lab = f"m = {v:g} kg" if a == "set" else f"m {v:+g} kg"
         else:
             lab = "disturbance"
-        group = labels.setdefault(e["time"], [])
-        if lab not in group:
-            group.append(lab)
+        labels.setdefault(e["time"], {})[lab] = None
     return [(t, ", ".join(v)) for t, v in sorted(labels.items())]
 
 
@@ -78,6 +77,28 @@ def thrust_limit(system: System) -> float | None:
     if plant is None or not plant.parameters.get("limit_thrust", PlantParams.limit_thrust):
         return None
     return float(plant.parameters.get("F_max", PlantParams.F_max))
+
+
+def schedule_times(system: System) -> list[float] | None:
+    """The set-point times [s] of the system's reference schedule (None: no reference)."""
+    from components.reference_fmu.schedule import ReferenceParams, parse_schedule
+
+    ref = system.instances.get("reference")
+    if ref is None:
+        return None
+    return [
+        r[0] for r in parse_schedule(ref.parameters.get("schedule", ReferenceParams().schedule))
+    ]
+
+
+def last_segment_cut(df: pd.DataFrame, system: System) -> bool:
+    """Whether the data end before the reference's last segment does: a later set-point
+    is scheduled, so the run (a stop time, a crash, an interrupt) cut that segment."""
+    times = schedule_times(system)
+    if not times or not len(df):
+        return False
+    end = float(df["time"].iloc[-1])
+    return any(t > end + 0.5 * system.step for t in times)
 
 
 def setpoint_frame(df: pd.DataFrame, system: System) -> pd.DataFrame:
@@ -112,13 +133,16 @@ def run_metrics(df: pd.DataFrame, system: System) -> dict[str, Any]:
     the set-points, with the plant's thrust limit, recovery against a shaped reference."""
     from . import metrics
 
-    events = [(t, lab) for t, lab in event_list(system) if t <= system.stop_time]
+    # an event at the last row or after it (a stop time or an interrupt) has no response
+    end = float(df["time"].iloc[-1]) - 0.5 * system.step if len(df) else system.start_time
+    events = [(t, lab) for t, lab in event_list(system) if t < end]
     judged = setpoint_frame(df, system)
     return metrics.summarize(
         judged,
         events,
         f_max=thrust_limit(system),
         recovery_frame=None if judged is df else df,
+        last_segment_cut=last_segment_cut(df, system),
     )
 
 
@@ -128,10 +152,15 @@ def write_summary(
     out_dir: Path,
     extra: dict[str, Any] | None = None,
     plots: bool = True,
+    rules: TrackingRules | None = None,
+    command: list[str] | None = None,
+    started: str | None = None,
+    source: Path | str | None = None,
 ) -> dict[str, Any]:
-    """Compute the metrics, draw the figures and write ``summary.json``; return it."""
+    """Compute the metrics and the tracking verdict (``rules``, :mod:`.uav.verdict`), draw
+    the figures and write ``summary.json``; return it. ``command`` (default ``sys.argv``),
+    ``started`` (UTC) and ``source`` (system, SSP or scenario file) go to its provenance."""
 
-    events = [(t, lab) for t, lab in event_list(system) if t <= system.stop_time]
     df = result.data
     summary: dict[str, Any] = {
         "outcome": result.outcome.to_dict(),
@@ -150,6 +179,7 @@ def write_summary(
         summary["metrics"] = run_metrics(df, system)
     except Exception as e:  # noqa: BLE001 - metrics must never lose a run's data
         summary["metrics"] = {"error": f"{type(e).__name__}: {e}"}
+    summary["tracking"] = tracking_verdict(summary["outcome"], summary["metrics"], rules)
     summary["configuration"] = system.to_dict()
     summary["fmu_sha256"] = {
         n: sha256_file(i.fmu)
@@ -157,6 +187,9 @@ def write_summary(
         if i.fmu is not None and Path(i.fmu).exists()
     }
     summary["versions"] = versions()
+    summary["provenance"] = provenance(
+        system, list(sys.argv) if command is None else command, started, utc_now(), source
+    )
     summary["fmu_messages"] = {n: m[-20:] for n, m in result.messages.items() if m}
     if extra:
         summary.update(extra)
@@ -165,6 +198,7 @@ def write_summary(
         from . import plots as _plots
 
         try:
+            events = [(t, lab) for t, lab in event_list(system) if t <= system.stop_time]
             title = f"{system.name} - {result.outcome.status}"
             figures = [
                 str(Path(p).name) for p in _plots.plot_run(df, out_dir, events=events, title=title)
@@ -173,5 +207,5 @@ def write_summary(
             summary["figures_error"] = f"{type(e).__name__}: {e}"
     summary["figures"] = figures
     summary["files"] = {"timeseries": "timeseries.csv", "summary": "summary.json"}
-    (out_dir / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    (out_dir / "summary.json").write_text(json_text(to_jsonable(summary)) + "\n")
     return summary

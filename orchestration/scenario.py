@@ -18,24 +18,27 @@ A scenario file (TOML or JSON; see ``docs/formats.md``)::
 from __future__ import annotations
 
 import json
-import tomllib
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from components.common.airframe import Airframe
 from components.controller_fmu.ports import COMMANDS
-from components.fault_fmu.injector import paper_events, parse_events
+from components.fault_fmu.injector import check_events, paper_events, parse_events
 from components.plant_fmu.ports import PLANT_INPUTS, STATES
 from components.reference_fmu.ports import REFERENCE_OUTPUTS
 from components.reference_fmu.schedule import TABLE3, parse_schedule
 from components.sensor_fmu.ports import SENSOR_INPUTS, SENSOR_OUTPUTS
 
 from .errors import SystemFileError, UavCosimError
+from .inputs import load_document
+from .modeldesc import FMI2_INTEGER_RANGE
 from .registry import INJECTOR_MODEL, MODELS, PLANT_MODEL, REFERENCE_MODEL, SENSOR_MODEL
 from .system import DEFAULT_ALGORITHM, DEFAULT_STEP, DEFAULT_STOP_TIME, Connection, Instance, System
 from .uav.feasibility import feasible_events
 from .uav.tracks import DEFAULT_TRACK, Track, get_track
+from .util import short_repr as _short
 
 
 @dataclass
@@ -140,36 +143,54 @@ def get_scenario(name_or_path: str | Path) -> Scenario:
 
 
 def load_scenario(path: Path) -> Scenario:
+    """Load and validate a scenario file (TOML or JSON, ``docs/formats.md``).
+
+    Everything the injector would refuse is refused here, naming the file and the key:
+    unknown keys, a seed outside the FMU's Integer range, a non-finite or non-positive
+    ``mass0``, a bad event, events that make the mass non-positive at some time (found by
+    walking the mass events as the injector applies them, ``check_events``), a bad
+    reference schedule.
+
+    Raises
+    ------
+    SystemFileError
+        One line naming the file and the key (an ``InputFileError`` for a file refused
+        before it is parsed: not a regular file, too large, nested too deep).
+    """
     src = str(path)
-    text = path.read_bytes()
-    try:
-        data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text.decode())
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise SystemFileError(f"{src}: not a valid scenario file: {e}") from None
-    if not isinstance(data, dict):
-        raise SystemFileError(f"{src}: the top level must be a table/object")
+    data = load_document(path, "scenario file")
     known = {"name", "description", "seed", "mass0", "references", "events", "stop_time"}
     extra = set(data) - known
     if extra:
         raise SystemFileError(f"{src}: unknown key(s) {sorted(extra)}; known: {sorted(known)}")
     seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise SystemFileError(f"{src}: seed: expected an integer, got {seed!r}")
+    lo, hi = FMI2_INTEGER_RANGE
+    if isinstance(seed, bool) or not isinstance(seed, int) or not lo <= seed <= hi:
+        raise SystemFileError(
+            f"{src}: seed: expected an integer in [{lo}, {hi}] (the injector's FMI Integer "
+            f"parameter), got {_short(seed)}"
+        )
     mass0 = data.get("mass0", Airframe.m)
-    if isinstance(mass0, bool) or not isinstance(mass0, (int, float)) or not mass0 > 0:
-        raise SystemFileError(f"{src}: mass0: expected a positive number, got {mass0!r}")
+    if not _positive_number(mass0):
+        raise SystemFileError(
+            f"{src}: mass0: expected a finite positive number, got {_short(mass0)}"
+        )
     stop = data.get("stop_time")
-    if stop is not None and (
-        isinstance(stop, bool) or not isinstance(stop, (int, float)) or not stop > 0
-    ):
-        raise SystemFileError(f"{src}: stop_time: expected a positive number, got {stop!r}")
+    if stop is not None and not _positive_number(stop):
+        raise SystemFileError(
+            f"{src}: stop_time: expected a finite positive number, got {_short(stop)}"
+        )
     events = data.get("events", [])
     try:
-        parse_events(events, seed, where=f"{src}: events")
+        resolved = parse_events(events, seed, where=f"{src}: events")
         refs = data.get("references", [list(r) for r in TABLE3])
         refs = [list(r) for r in parse_schedule(refs, where=f"{src}: references")]
     except ValueError as e:
         raise SystemFileError(str(e)) from None
+    try:
+        check_events(resolved, float(mass0))
+    except ValueError as e:
+        raise SystemFileError(f"{src}: events: {e}") from None
     return Scenario(
         name=str(data.get("name", path.stem)),
         description=str(data.get("description", "")),
@@ -180,6 +201,15 @@ def load_scenario(path: Path) -> Scenario:
         stop_time=float(stop) if stop is not None else None,
         source=src,
     )
+
+
+def _positive_number(v: Any) -> bool:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        return math.isfinite(v) and v > 0
+    except OverflowError:  # an integer beyond the float range
+        return False
 
 
 def standard_connections(sensor: bool = False) -> list[Connection]:

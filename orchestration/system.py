@@ -25,15 +25,15 @@ descriptions in :meth:`System.check_ports`. Every message names the file and the
 
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .errors import SystemFileError
+from .inputs import check_fmu, load_document
 from .uav.outcome import OutcomeRules
+from .util import short_repr as _short
 
 if TYPE_CHECKING:
     from components.common.component import Component
@@ -44,6 +44,18 @@ DEFAULT_STOP_TIME = 70.0  # [s] end of the paper's Table 3 schedule
 DEFAULT_START_TIME = 0.0  # [s]
 DEFAULT_ALGORITHM = "gauss-seidel"
 REQUIRED_CONNECTED = ("plant", "controller")
+MAX_STEPS = 10**8  # communication steps of one run (70 s at 1 ms is 7e4)
+
+
+def _finite_number(v: Any, inf: bool = False) -> bool:
+    """A number (no bool) that is finite (with ``inf``: not NaN), as a float can hold it."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    try:
+        f = float(v)
+    except OverflowError:  # an integer beyond the float range
+        return False
+    return not math.isnan(f) if inf else math.isfinite(f)
 
 
 @dataclass
@@ -99,12 +111,13 @@ class System:
         if not self.instances:
             raise self._err("instances", "no instance defined")
         self._check_connection_ends()
+        self._check_outcome()
 
     def _check_times(self) -> None:
         for key in ("step", "stop_time", "start_time"):
             v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise self._err(f"experiment.{key}", f"expected a finite number, got {v!r}")
+            if not _finite_number(v):
+                raise self._err(f"experiment.{key}", f"expected a finite number, got {_short(v)}")
         if not self.step > 0:
             raise self._err("experiment.step", f"must be positive, got {self.step}")
         if not self.stop_time > self.start_time:
@@ -113,12 +126,32 @@ class System:
                 f"must be after start_time ({self.stop_time} <= {self.start_time})",
             )
         n = (self.stop_time - self.start_time) / self.step
+        if n > MAX_STEPS:
+            raise self._err(
+                "experiment.step",
+                f"{self.step:g} s from {self.start_time:g} to {self.stop_time:g} s is "
+                f"{n:.3g} steps, more than the limit of {MAX_STEPS:.0e}",
+            )
         if abs(n - round(n)) > 1e-6:
             raise self._err(
                 "experiment.stop_time",
                 f"{self.stop_time} s is not a whole number of {self.step} s steps "
                 f"after {self.start_time} s",
             )
+
+    def _check_outcome(self) -> None:
+        """The crash rules' numbers: no NaN (it would switch a rule off), positive bounds."""
+        oc = self.outcome
+        for key in ("ground_tolerance", "takeoff_height", "position_bound"):
+            v = getattr(oc, key)
+            if not _finite_number(v, inf=True):
+                raise self._err(f"outcome.{key}", f"expected a number, got {_short(v)}")
+        for key in ("position_bound", "touchdown_speed_max", "touchdown_tilt_max"):
+            v = getattr(oc, key)
+            if not _finite_number(v, inf=True) or not v > 0:
+                raise self._err(f"outcome.{key}", f"must be a positive number, got {_short(v)}")
+        if not isinstance(oc.instance, str):
+            raise self._err("outcome.instance", f"expected an instance name, got {oc.instance!r}")
 
     def _check_connection_ends(self) -> None:
         seen = set()
@@ -235,21 +268,7 @@ class System:
 
 # -- loading ------------------------------------------------------------------------------
 def _read(path: Path) -> dict[str, Any]:
-    if not path.exists():
-        raise SystemFileError(f"{path}: file not found")
-    text = path.read_bytes()
-    try:
-        if path.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            data = tomllib.loads(text.decode("utf-8"))
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise SystemFileError(
-            f"{path}: not valid {'JSON' if path.suffix == '.json' else 'TOML'}: {e}"
-        ) from None
-    if not isinstance(data, dict):
-        raise SystemFileError(f"{path}: the top level must be a table/object")
-    return data
+    return load_document(path, "system file")
 
 
 def _endpoint(text: Any, where: str) -> tuple[str, str]:
@@ -289,7 +308,7 @@ def load_system(path: Path | str, overrides: dict[str, Any] | None = None) -> Sy
         stop_time=exp.get("stop_time", DEFAULT_STOP_TIME),
         start_time=exp.get("start_time", DEFAULT_START_TIME),
         algorithm=exp.get("algorithm", DEFAULT_ALGORITHM),
-        outcome=_outcome(data, src),
+        outcome=_outcome(data, src, instances),
         source=src,
         meta=data.get("meta", {}),
     )
@@ -305,7 +324,7 @@ def _experiment(data: dict[str, Any], src: str) -> dict[str, Any]:
     return exp
 
 
-def _outcome(data: dict[str, Any], src: str) -> OutcomeRules:
+def _outcome(data: dict[str, Any], src: str, instances: dict[str, Instance]) -> OutcomeRules:
     oc = data.get("outcome", {})
     if not isinstance(oc, dict) or set(oc) - set(OutcomeRules.__dataclass_fields__):
         raise SystemFileError(
@@ -313,7 +332,13 @@ def _outcome(data: dict[str, Any], src: str) -> OutcomeRules:
             f"{sorted(OutcomeRules.__dataclass_fields__)}"
         )
     for k, v in oc.items():
-        if k != "instance" and (isinstance(v, bool) or not isinstance(v, (int, float))):
+        if k == "instance":
+            if not isinstance(v, str) or v not in instances:
+                raise SystemFileError(
+                    f"{src}: outcome.instance: {v!r} is not an instance of this system; "
+                    f"known: {sorted(instances)}"
+                )
+        elif isinstance(v, bool) or not isinstance(v, (int, float)):
             raise SystemFileError(f"{src}: outcome.{k}: expected a number, got {v!r}")
     return OutcomeRules(**oc)
 
@@ -331,6 +356,9 @@ def _instance(name: str, spec: Any, path: Path) -> Instance:
     fmu_path = Path(fmu)
     if not fmu_path.is_absolute():
         fmu_path = (path.parent / fmu_path).resolve()
+    if not fmu_path.exists():
+        raise SystemFileError(f"{where}.fmu: FMU file not found: {fmu_path}")
+    check_fmu(fmu_path, f"{where}.fmu")
     params = spec.get("parameters", {})
     if not isinstance(params, dict):
         raise SystemFileError(f"{where}.parameters: expected a table")

@@ -62,10 +62,22 @@ def test_compare_writes_both_reports_with_every_metric_filled(fmu_dir, tmp_path,
     for name in ("QANFTC", "SOSMC", "PID"):
         assert f"- **{name}**: completed; best: " in md and "worst: " in md
     tables = [t for t in md.split("\n\n") if t.startswith("| ")]
-    assert len(tables) == 4  # overall, per segment, steps, recovery
+    # outcome, tracking, effort, thrust, per segment (2), steps, events
+    assert len(tables) == 8
+    unitless = {
+        "controller",
+        "outcome",
+        "tracking",
+        "segment",
+        "axis",
+        "event",
+        "with a reference step",
+    }
     for t in tables:
         lines = t.strip().splitlines()
         head = [c.strip() for c in lines[0].strip("|").split("|")]
+        assert all("[" in h or h in unitless for h in head), head  # every figure has a unit
+        assert len(head) <= 13  # split by topic: no table runs off the page
         for line in lines[2:]:
             cells = [c.strip() for c in line.strip("|").split("|")]
             assert len(cells) == len(head)
@@ -75,7 +87,7 @@ def test_compare_writes_both_reports_with_every_metric_filled(fmu_dir, tmp_path,
     for fig in ("fig1_positions", "fig2_controls", "fig3_trajectory_3d", "angles", "thrusts"):
         assert (out / f"{fig}.png").stat().st_size > 10_000
         assert f"({fig}.png)" in md
-    assert htm.count("<table>") == 4 and htm.count("data:image/png;base64,") == 5
+    assert htm.count("<table>") == 8 and htm.count("data:image/png;base64,") == 5
     assert re.search(r"<li><b>SOSMC</b>: completed", htm)
     for name in ("QANFTC", "SOSMC", "PID"):
         assert (out / name / "summary.json").exists() and (out / name / "timeseries.csv").exists()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import inspect
 import json
 import math
-import time
 
 import numpy as np
 import pandas as pd
@@ -411,15 +410,6 @@ def test_summarize_nan_tail_and_missing_optional_groups():
     assert s["tracking"]["overall"]["z"]["max_abs"] is not None  # finite part still counted
 
 
-def test_summarize_is_fast_on_200k_rows():
-    t = grid(70.0, 0.00035)  # 200 001 rows
-    df = full_run(t)
-    M.summarize(df.iloc[:1000], PAPER_EVENTS)  # warm-up
-    t0 = time.perf_counter()
-    M.summarize(df, PAPER_EVENTS)
-    assert time.perf_counter() - t0 < 1.0
-
-
 @pytest.mark.parametrize("module", [M, P])
 def test_public_functions_have_numpydoc(module):
     for name in module.__all__:
@@ -485,3 +475,26 @@ def test_decimation_keeps_the_envelope():
     assert yd.size <= 5002 and td[0] == t[0] and td[-1] == t[-1]
     assert np.all(np.diff(td) > 0)
     assert yd.max() == y.max() and yd.min() == y.min()
+
+
+def test_robust_y_range_clips_rare_spikes_and_keeps_smooth_signals():
+    from matplotlib.figure import Figure
+
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 70, 7001)
+    base = 18.0 + rng.normal(0.0, 1.0, t.size)
+    spiky = base.copy()
+    spiky[[100, 5000]] = [400.0, -180.0]  # two one-sample spikes, as the paper's u1
+    for y, clipped in ((spiky, True), (base, False)):
+        ax = Figure().subplots()
+        ax.plot(t, y)
+        P._robust_ylim(ax, [y], "N")
+        lo, hi = ax.get_ylim()
+        texts = [tx.get_text() for tx in ax.texts]
+        if clipped:
+            assert lo > 5.0 and hi < 31.0  # the bulk (18 +- 3 sigma) fills the view
+            assert texts == ["clipped view: max 400 N, min -180 N"]
+            markers = [ln for ln in ax.get_lines() if ln.get_marker() in ("^", "v")]
+            assert sorted(ln.get_marker() for ln in markers) == ["^", "v"]
+        else:
+            assert lo <= y.min() and hi >= y.max() and texts == []

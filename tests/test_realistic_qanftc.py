@@ -2,21 +2,20 @@
 
 Realistic track (15 N rotors with motor lag, ground, sensor noise and bias, smooth
 references), scenario ``paper-feasible``, the QANFTC's ``REALISTIC`` preset. Requirements and
-their definitions: ``orchestration/app/realistic.py``. Asserted are the checks the preset
-meets; the recovery after the 20 s event (disturbance switch and the 3 m y move at once)
-is not met (the vehicle is back in the 0.1 m band only after the next event, 25 s), so it
-is not asserted.
+their definitions: ``orchestration/app/realistic.py``. Every requirement is asserted: it
+completes, the applied thrust stays in ``[0, F_max]``, the mean end-of-segment errors are
+below 0.1 m and 0.05 rad, every event is recovered within 5 s, and it touches down at or
+below 1 m/s. The margin on the 20 s event is small (4.95 s measured), see
+``docs/realistic.md``.
 """
 
 from __future__ import annotations
 
 import pytest
 
-from orchestration.app.realistic import Flight, fly
+from orchestration.app.realistic import RECOVERY_LIMIT, Flight, fly
 
 pytestmark = pytest.mark.integration
-
-MET_RECOVERIES = ("15", "25", "40", "50")  # [s] events recovered within 5 s
 
 
 def test_realistic_qanftc_paper_feasible_1ms(fmu_dir, tmp_path):
@@ -26,7 +25,7 @@ def test_realistic_qanftc_paper_feasible_1ms(fmu_dir, tmp_path):
     assert c["thrust_in_limits"], r["thrust_applied"]
     assert c["eos_mean"], r["eos_mean_worst"]
     assert c["touchdown"], r["touchdowns"]
-    assert set(MET_RECOVERIES) <= set(r["recovery"]), r["recovery"]
-    for event in MET_RECOVERIES:
-        v = r["recovery"][event]
-        assert v is not None and v <= 5.0, (event, r["recovery"])
+    assert set(r["recovery"]) == {"15", "20", "25", "40", "50"}, r["recovery"]
+    for event, v in r["recovery"].items():
+        assert v is not None and v <= RECOVERY_LIMIT, (event, r["recovery"])
+    assert r["all_met"]

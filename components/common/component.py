@@ -172,6 +172,13 @@ class Component(abc.ABC):
         """Move the state from ``t`` to ``t + h`` with inputs held at ``u``."""
 
     @classmethod
+    def check_params(cls, params) -> None:
+        """Raise ``ValueError`` if ``params`` cannot build this component (the same
+        message as building it). By default the component is built once, at ``t0 = 0``;
+        a component whose construction is costly overrides this with a cheaper check."""
+        cls(params)
+
+    @classmethod
     def default_inputs(cls, params) -> list[float]:
         """Input start values for ``params`` (0 unless ``INPUT_START`` says otherwise)."""
         return [float(cls.INPUT_START.get(n, 0.0)) for n in cls.INPUTS]

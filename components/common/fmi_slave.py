@@ -8,10 +8,33 @@ ends, computes outputs lazily from the current inputs (direct feedthrough, as de
 ``to_xml`` completes what pythonfmu 0.7 writes: units and ``UnitDefinitions``,
 descriptions, the output ``dependencies`` (empty for outputs without direct feedthrough,
 which lets a master order the FMUs) and ``ModelStructure/InitialUnknowns``.
+
+pythonfmu 0.7.0's binary (``PySlaveInstance.cpp``) mishandles Python references; the
+slave repairs what it can see from Python, exactly, so that nothing needs pinning:
+
+- every ``fmi2Instantiate`` inserts the FMU's resources folder at ``sys.path[0]`` (one
+  more entry per instance ever made) and releases one reference to the entry module's
+  namespace that it does not own. :meth:`ComponentSlave.__init__` runs right after, so it
+  removes that entry and gives the namespace its reference back (:func:`_repair_instantiate`);
+- a Python exception escaping a call of the binary (``handle_py_exception``) releases its
+  references to the slave, its class and its log queue, and ``fmi2FreeInstance`` releases
+  them again. Every method the binary calls is wrapped (:func:`_binary_entry`): on an
+  exception it adds those three references first, so the count stays exact whether the
+  host then frees the instance or not.
+
+Not repairable from here (small, per ``fmi2Instantiate``): the class lookup leaks about
+1 KB (the MRO list, its repr strings and bytes) and each log message three attribute
+references. The project's master reuses instances through ``fmi2Reset`` instead of
+re-instantiating (``orchestration/engine/units.py``), and resets pythonfmu's interpreter
+state before the process exits (its static destructors run in the wrong order at exit).
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import os
+import sys
 from typing import ClassVar
 from xml.etree.ElementTree import Element, SubElement
 
@@ -21,13 +44,82 @@ from .component import Component, flat_parameters, params_from_flat
 
 PROJECT_VERSION = "0.1.0"
 
-# pythonfmu 0.7.0's binary leaks each slave instance at fmi2FreeInstance and later
-# releases references it does not own (a stale instance's log queue, the entry module's
-# namespace): once such an object is freed, the next garbage collection crashes the host.
-# Pinning every instance (and its log queue) with many references makes those
-# stray releases harmless. The instances were leaked by pythonfmu anyway.
-_KEEP_ALIVE: list = []
 _XSD_SPECIAL = {"nan": "NaN", "inf": "INF", "-inf": "-INF"}
+
+# Py_IncRef through a private prototype (setting argtypes on ctypes.pythonapi's shared
+# function object would change it for every other user in the process).
+_py_incref = ctypes.PYFUNCTYPE(None, ctypes.py_object)(("Py_IncRef", ctypes.pythonapi))
+
+# The Fmi2Slave methods pythonfmu 0.7's binary calls on a live instance
+# (PyObject_CallMethod(pInstance_, ...) in PySlaveInstance.cpp).
+BINARY_CALLS = (
+    "setup_experiment",
+    "enter_initialization_mode",
+    "exit_initialization_mode",
+    "do_step",
+    "terminate",
+    "set_real",
+    "set_integer",
+    "set_boolean",
+    "set_string",
+    "get_real",
+    "get_integer",
+    "get_boolean",
+    "get_string",
+    "_get_fmu_state",
+    "_set_fmu_state",
+)
+
+
+def _repair_instantiate(slave: Fmi2Slave) -> bool:
+    """Undo what pythonfmu 0.7's ``fmi2Instantiate`` did to the interpreter just before it
+    created ``slave``: its resources folder at ``sys.path[0]`` and the released reference
+    to the entry module's namespace. True if ``slave`` was created by the binary (a
+    resources folder with ``slavemodule.txt`` that is ``sys.path[0]``); ``fmi2Reset`` and
+    the builder create slaves without either, and nothing is changed then."""
+    resources = getattr(slave, "resources", None)
+    if not resources or not sys.path or sys.path[0] != resources:
+        return False
+    try:
+        with open(os.path.join(resources, "slavemodule.txt"), encoding="utf-8") as f:
+            entry = f.readline().strip()
+    except OSError:
+        return False
+    entry_module = sys.modules.get(entry)
+    if entry_module is None:
+        return False
+    del sys.path[0]  # the package is imported; its own modules resolve through __path__
+    _py_incref(vars(entry_module))  # the one reference findClass() released
+    return True
+
+
+def _binary_entry(method):
+    """Wrap a method the binary calls: an exception leaving it gives the slave, its class
+    and its log queue the references ``handle_py_exception`` is about to release."""
+
+    @functools.wraps(method)
+    def call(self, *args, **kwargs):
+        depth = self.__dict__.get("_binary_depth", 0)
+        self.__dict__["_binary_depth"] = depth + 1
+        try:
+            return method(self, *args, **kwargs)
+        except BaseException:
+            if depth == 0:  # the outermost call is the one the binary made
+                for obj in (self, type(self), self.log_queue):
+                    _py_incref(obj)
+            raise
+        finally:
+            self.__dict__["_binary_depth"] = depth
+
+    call.__uavcosim_binary_entry__ = True
+    return call
+
+
+def _wrap_binary_calls(cls: type, names: tuple[str, ...]) -> None:
+    for name in names:
+        method = cls.__dict__.get(name)
+        if method is not None and not getattr(method, "__uavcosim_binary_entry__", False):
+            setattr(cls, name, _binary_entry(method))
 
 
 class ComponentSlave(Fmi2Slave):
@@ -39,10 +131,13 @@ class ComponentSlave(Fmi2Slave):
     version = PROJECT_VERSION
     license = "MIT"
 
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        _wrap_binary_calls(cls, BINARY_CALLS)  # overrides in subclasses are entries too
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        _KEEP_ALIVE.extend([self] * 100)
-        self._log_queue_pins = [self.log_queue] * 1000
+        _repair_instantiate(self)
         cls = self.component_cls
         self.modelName = type(self).__name__
         self._units: dict[str, str] = {}
@@ -176,3 +271,10 @@ class ComponentSlave(Fmi2Slave):
                 for node in (outs, init):
                     SubElement(node, "Unknown", index=str(index[name]), dependencies=deps)
         return root
+
+
+# Fmi2Slave's own entries (set_real, get_real, ...) and ComponentSlave's overrides.
+for _name in BINARY_CALLS:
+    if _name not in ComponentSlave.__dict__:
+        setattr(ComponentSlave, _name, getattr(Fmi2Slave, _name))
+_wrap_binary_calls(ComponentSlave, BINARY_CALLS)

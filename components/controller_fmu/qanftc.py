@@ -40,14 +40,20 @@ Two configurations (parameter ``configuration``):
 
 * ``"paper"``: the most literal defensible reading (Table 2 gains, one-sided ``E(s)``,
   ``T(s) = tanh(2 s)``, no additions);
-* ``"robust"`` (default): the paper's law plus three departures, each one parameter:
+* ``"robust"`` (default): the paper's law plus four departures, each one parameter:
   ``c_xy`` (outer-loop gain ``c_x = c_y``, time-scale separation, default 1 1/s),
   ``kappa`` (a boundary layer scaled to the switching gain,
   ``T_j(s) = tanh(s / Phi_j)``, ``Phi_j = max(1/2, eta_j bhat_j / (kappa c_j))``,
   default 4) and ``u1_floor_frac`` (in ``G = 1/u_a1`` of the x, y rows, ``u_a1`` is not
   taken below ``u1_floor_frac * m g``, default 1: the tilt is computed with at least the
-  nominal hover thrust). A fourth departure, ``prefilter_omega`` (a critically damped
-  second-order reference prefilter), is available but off in both configurations.
+  nominal hover thrust) and ``fault_trim`` (a fault-accommodating reference governor,
+  default 0.5: in quasi-steady flight the roll/pitch trim ``max(|u2|, |u3|) / (m g / 4)``
+  is low-passed, and once it exceeds ``fault_trim``, the signature of a rotor that lost
+  about a third of its effectiveness, the reference prefilter is switched on at
+  ``FAULT_OMEGA`` for the rest of the flight, so later set-point steps are flown gently
+  and the cross-coupling through the weak rotor stays small). A fifth departure,
+  ``prefilter_omega`` (a critically damped second-order reference prefilter), is
+  available but off in both configurations.
 
 A departure parameter whose value is NaN means "as the configuration says"; any other value
 overrides the configuration (``0`` switches that departure off). See ``docs/qanftc.md``.
@@ -86,13 +92,32 @@ _AF = Airframe()
 # The value each departure takes in each configuration (NaN in the parameter: use these).
 # The value that switches a departure off (the paper's law) is the "paper" entry.
 DEPARTURE_DEFAULTS = {
-    "robust": {"c_xy": 1.0, "kappa": 4.0, "u1_floor_frac": 1.0, "prefilter_omega": 0.0},
-    "paper": {"c_xy": 0.0, "kappa": 0.0, "u1_floor_frac": 0.0, "prefilter_omega": 0.0},
+    "robust": {
+        "c_xy": 1.0,
+        "kappa": 4.0,
+        "u1_floor_frac": 1.0,
+        "prefilter_omega": 0.0,
+        "fault_trim": 0.5,
+    },
+    "paper": {
+        "c_xy": 0.0,
+        "kappa": 0.0,
+        "u1_floor_frac": 0.0,
+        "prefilter_omega": 0.0,
+        "fault_trim": 0.0,
+    },
 }
 DEPARTURES = tuple(DEPARTURE_DEFAULTS["robust"])
 U1_GUARD = 1e-3
 """Smallest divisor [N] in ``G = 1/u_a1`` (both configurations): only the direction of
 ``(u_x, u_y)`` matters once the tilt limit is active, so this is a pure division guard."""
+# Fault-accommodating reference governor (departure ``fault_trim``, docs/qanftc.md):
+FAULT_OMEGA = 1.5
+"""[rad/s] prefilter frequency the governor switches on (the measured prefilter value)."""
+FAULT_TAU = 0.5
+"""[s] time constant of the low-pass of the roll/pitch trim."""
+FAULT_GATE = (0.05, 0.02, 0.05)
+"""Quasi-steady gate: |position error| [m], |tilt error| [rad], |p|, |q| [rad/s] below these."""
 PHI_MIN = 0.5
 """Smallest boundary-layer width [channel s units]: ``tanh(s/0.5)`` is the paper's T(s)."""
 
@@ -180,6 +205,12 @@ class QANFTCParams:
         "time constant of a first-order low-pass on phi_ref, theta_ref ahead of the "
         "attitude loop and of their filtered derivative (not in the paper; 0: off)",
     )
+    tilt_rate_max: float = param(
+        0.0,
+        "rad/s",
+        "slew-rate limit on phi_ref, theta_ref from eq. (11), ahead of the tilt low-pass "
+        "and the filtered derivative (not in the paper; 0: off)",
+    )
     # Departures (NaN: as the configuration says; 0: off, i.e. the paper's law).
     c_xy: float = param(
         _NAN,
@@ -206,6 +237,13 @@ class QANFTCParams:
         "departure: natural frequency of a critically "
         "damped reference prefilter (NaN: off in both; 0: off)",
     )
+    fault_trim: float = param(
+        _NAN,
+        "",
+        "departure: fault-accommodating reference governor, latch threshold on the "
+        "quasi-steady roll/pitch trim max(|u2|, |u3|) / (m g / 4); on latch the reference "
+        "prefilter (1.5 rad/s) is switched on (NaN: robust 0.5, paper off; 0: off)",
+    )
     # Realistic track (off by default, both configurations): rotor limits and anti-windup.
     F_max: float = f_max_param()
     u1_min_frac: float = u1_min_frac_param()
@@ -228,6 +266,10 @@ class QANFTCParams:
             raise ValueError("QANFTC parameters 'lam' and 'beta' need equal lengths and beta_i > 0")
         if not (self.tau_tilt >= 0.0 and math.isfinite(self.tau_tilt)):
             raise ValueError(f"QANFTC parameter 'tau_tilt' must be >= 0, got {self.tau_tilt!r}")
+        if not (self.tilt_rate_max >= 0.0 and math.isfinite(self.tilt_rate_max)):
+            raise ValueError(
+                f"QANFTC parameter 'tilt_rate_max' must be >= 0, got {self.tilt_rate_max!r}"
+            )
         for name in DEPARTURES:
             v = getattr(self, name)
             if not (math.isnan(v) or v >= 0.0):
@@ -355,10 +397,12 @@ class QANFTC(ControllerComponent):
         # position: s-pole 4 * 0.5 = 2 rad/s, a factor 4 below the attitude s-pole
         # (time-scale separation; c_xy = 0.6 diverged, 0.4 left 0.3 m end-of-segment errors)
         "c_xy": 0.5,
-        # ki = 5 * 0.53 / 1.5 = 1.8 against (2 rad/s)^2 / 4 = 1: damping 0.75, so the 1 N
-        # disturbances are integrated out within a segment (gamma 3: 0.15 m left)
-        "gamma_x": 1.5,
-        "gamma_y": 1.5,
+        # ki = 5 * 0.53 / 1.4 = 1.9 against (2 rad/s)^2 / 4 = 1: damping 0.73, so the 1 N
+        # disturbances are integrated out within a segment (gamma 3: 0.15 m left; 1.5 left
+        # the 20 s move 0.11-0.14 m off at 25 s; 1.3-1.35 climbed away after the payload
+        # drop at 10 ms)
+        "gamma_x": 1.4,
+        "gamma_y": 1.4,
         # the one-sided E(s) term adds K bhat for s < 0 only: 1 * 0.53 = 0.5 1/s, kept well
         # below the 2 rad/s s-pole (Table 2's K = 5 would give 2.7 1/s, an asymmetric gain)
         "K_x": 1.0,
@@ -367,6 +411,13 @@ class QANFTC(ControllerComponent):
         # beta = 0.5 it was blind beyond |e_z| ~ 1 m and the hover thrust was never learned
         # (z held 1.5 m low); beta = 2 keeps h > 0.5 up to |e| ~ 2 m
         **{f"beta_{i}": 2.0 for i in range(1, 6)},
+        # tilt-reference slew limit 1 rad/s: a reversal of the 0.1 rad a 1 m/s^2 move needs
+        # takes 0.2 s, and the rate it asks (through tau_d) stays inside what 2.6 rad/s^2
+        # of roll/pitch authority can stop within the move (0.19 rad from 1 rad/s); without
+        # it the tilt steps of the reversals kicked u2, u3 into the allocation's airmode.
+        # Measured (paper-feasible, 10 ms): 0.8 rad/s slows the 50 s recovery to 6.7 s,
+        # 1.2 rad/s leaves the 20 s move out of the band at 25 s
+        "tilt_rate_max": 1.0,
         # tilt-reference low-pass at 20 rad/s (10x the position s-pole): the 0.05 m/s GNSS
         # velocity noise makes a ~0.01 rad white tilt reference; without it u2 chattered
         # +-15 N (0.4 rad/s through the 0.02 s derivative) and c_phi = 2 crashed
@@ -387,7 +438,7 @@ class QANFTC(ControllerComponent):
         + tuple(f"W_norm_{c}" for c in CHANNELS)
         + tuple(f"Fhat_{c}" for c in CHANNELS)
         + tuple(f"Phi_{c}" for c in CHANNELS)
-        + ("u_x", "u_y", "x_ref_f", "y_ref_f", "z_ref_f", "psi_ref_f")
+        + ("u_x", "u_y", "x_ref_f", "y_ref_f", "z_ref_f", "psi_ref_f", "trim_lp", "fault_latched")
         + ALLOC_DIAGNOSTICS
     )
     DIAG_UNITS = dict(
@@ -406,6 +457,8 @@ class QANFTC(ControllerComponent):
             ("y_ref_f", "m"),
             ("z_ref_f", "m"),
             ("psi_ref_f", "rad"),
+            ("trim_lp", ""),
+            ("fault_latched", ""),
         ],
         **ALLOC_DIAG_UNITS,
     )
@@ -427,6 +480,8 @@ class QANFTC(ControllerComponent):
             ("diag.y_ref_f", "y reference after the optional prefilter"),
             ("diag.z_ref_f", "z reference after the optional prefilter"),
             ("diag.psi_ref_f", "psi reference after the optional prefilter"),
+            ("diag.trim_lp", "low-passed quasi-steady roll/pitch trim of the fault governor"),
+            ("diag.fault_latched", "1 once the fault governor latched the prefilter"),
         ],
         **ALLOC_DIAG_DESCRIPTIONS,
     )
@@ -445,6 +500,10 @@ class QANFTC(ControllerComponent):
         self.bhat = p.input_gains()
         self.kappa = p.departure("kappa")
         self.omega_f = p.departure("prefilter_omega")
+        self.fault_trim = p.departure("fault_trim")
+        self.trim_lp = 0.0  # low-passed quasi-steady roll/pitch trim [-]
+        self.fault_latched = False
+        self._hover4 = p.m * p.g / 4.0
         self.u1_floor = max(U1_GUARD, p.departure("u1_floor_frac") * p.m * p.g)
         self.af = Airframe(m=p.m, l=p.l, Ix=p.Ix, Iy=p.Iy, Iz=p.Iz, C=p.C, g=p.g, b=p.b, k=p.k)
         self.alloc = make_allocator(p.F_max, p.u1_min_frac, self.af)
@@ -457,6 +516,9 @@ class QANFTC(ControllerComponent):
         self.filt_theta = FilteredDerivative(p.tau_d)
         self.tau_tilt = float(p.tau_tilt)
         self.lp_tilt = [0.0, 0.0]  # low-passed phi_ref, theta_ref (tau_tilt > 0 only)
+        self.tilt_rate_max = float(p.tilt_rate_max)
+        self.tilt_prev = None  # slew-limited phi_ref, theta_ref of the last step
+        self.h_prev = 0.0  # the last step [s] (tilt_rate_max > 0 only)
         self.pref = [[0.0, 0.0] for _ in range(4)]  # (value, rate) of x, y, z, psi refs
         self.started = False
         self._cache_key = None
@@ -520,6 +582,12 @@ class QANFTC(ControllerComponent):
         ux = chans[X][1] / den
         uy = chans[Y][1] / den
         phi_d, theta_d = tilt_from_virtual(ux, uy, psi, pp.max_tilt)
+        if self.tilt_rate_max > 0.0 and self.tilt_prev is not None:
+            # slew limit: at most tilt_rate_max * h from the last step's tilt reference
+            dm = self.tilt_rate_max * self.h_prev
+            p0, t0 = self.tilt_prev
+            phi_d = min(max(phi_d, p0 - dm), p0 + dm)
+            theta_d = min(max(theta_d, t0 - dm), t0 + dm)
         raw_tilt = (phi_d, theta_d)
         if self.tau_tilt > 0.0 and self.started:
             phi_d, theta_d = self.lp_tilt
@@ -549,7 +617,7 @@ class QANFTC(ControllerComponent):
             + [math.sqrt(sum(w * w for w in Wj)) for Wj in self.W]
             + [c[3] for c in chans]
             + [c[5] for c in chans]
-            + [ux, uy, xr, yr, zr, psr]
+            + [ux, uy, xr, yr, zr, psr, self.trim_lp, 1.0 if self.fault_latched else 0.0]
             + [float(clipped), u1, u2, u3, u4]
         )
         out += [phi_d, theta_d] + diag
@@ -602,6 +670,11 @@ class QANFTC(ControllerComponent):
         if not h > 0.0:
             raise ValueError(f"QANFTC.advance: step must be positive, got h={h!r} at t={t:.6g} s")
         _, chans, phi_d, theta_d, frozen, raw_tilt = self._compute(u)
+        if self.tilt_rate_max > 0.0:
+            self.tilt_prev = raw_tilt
+            self.h_prev = h
+        if self.fault_trim > 0.0 and not self.fault_latched:
+            self._fault_governor(h, u, chans, phi_d, theta_d)
         for j in range(6):
             if frozen is not None and frozen[j]:
                 continue
@@ -632,3 +705,32 @@ class QANFTC(ControllerComponent):
                 yv, vv = self.pref[i]
                 self.pref[i] = list(critically_damped_step(u[12 + i], yv, vv, self.omega_f, h))
         self._cache_key = self._cache = None
+
+    def _fault_governor(self, h, u, chans, phi_d, theta_d) -> None:
+        """Departure ``fault_trim``: latch the reference prefilter on an asymmetric-thrust trim.
+
+        In quasi-steady flight (position errors, tilt errors and roll/pitch rates inside
+        ``FAULT_GATE``) the trim ``max(|u2|, |u3|) / (m g / 4)`` is low-passed (``FAULT_TAU``);
+        outside the gate the low-pass holds. Once it exceeds ``fault_trim`` the prefilter
+        (``FAULT_OMEGA``, unless one is already on) is switched on for good, starting at
+        the set-points in force with zero rate: while the set-points stay constant it
+        outputs them exactly, so the latch alone changes no output.
+        """
+        pos, ang, rate = FAULT_GATE
+        if not (
+            abs(u[0] - u[12]) < pos
+            and abs(u[1] - u[13]) < pos
+            and abs(u[2] - u[14]) < pos
+            and abs(u[6] - phi_d) < ang
+            and abs(u[7] - theta_d) < ang
+            and abs(u[9]) < rate
+            and abs(u[10]) < rate
+        ):
+            return
+        trim = max(abs(chans[PHI][1]), abs(chans[THETA][1])) / self._hover4
+        self.trim_lp = trim + (self.trim_lp - trim) * math.exp(-h / FAULT_TAU)
+        if self.trim_lp > self.fault_trim:
+            self.fault_latched = True
+            if not self.omega_f > 0.0:
+                self.omega_f = FAULT_OMEGA
+                self.pref = [[u[12], 0.0], [u[13], 0.0], [u[14], 0.0], [u[15], 0.0]]

@@ -21,12 +21,16 @@ Random values are resolved once, in list order, with ``random.Random(seed)``.
 from __future__ import annotations
 
 import bisect
+import itertools
 import json
 import math
+import operator
 import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from ..common.airframe import Airframe
 from ..common.component import TIME_EPS, Component, param
@@ -89,10 +93,22 @@ def _number(v: Any, rng: random.Random, where: str) -> float:
     try:
         f = float(v)
     except (TypeError, ValueError):
-        raise ValueError(f"{where}: expected a number, got {v!r}") from None
+        raise ValueError(f"{where}: expected a number, got {_short(v)}") from None
+    except OverflowError:  # an integer beyond the float range
+        raise ValueError(f"{where}: value must be finite, got {_short(v)}") from None
     if not math.isfinite(f):
         raise ValueError(f"{where}: value must be finite, got {v!r}")
     return f
+
+
+def _short(v: Any, limit: int = 60) -> str:
+    """``repr(v)`` cut to ``limit`` characters, for one-line messages."""
+    text = repr(v)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+_EVENT_KEYS = frozenset({"time", "target", "action", "value", "until"})
+_REQUIRED_KEYS = frozenset({"time", "target", "action", "value"})
 
 
 def parse_events(text_or_list, seed: int = 0, where: str = "events") -> list[dict]:
@@ -107,37 +123,243 @@ def parse_events(text_or_list, seed: int = 0, where: str = "events") -> list[dic
     rng = random.Random(int(seed))
     out = []
     for i, e in enumerate(events):
-        w = f"{where}[{i}]"
         if not isinstance(e, dict):
-            raise ValueError(f"{w}: an event is a table/object with time, target, action, value")
-        extra = set(e) - {"time", "target", "action", "value", "until"}
-        if extra:
-            raise ValueError(f"{w}: unknown key(s) {sorted(extra)}")
-        for k in ("time", "target", "action", "value"):
-            if k not in e:
-                raise ValueError(f"{w}: missing key {k!r}")
-        target = e["target"]
-        if target not in TARGETS:
-            raise ValueError(f"{w}.target: unknown target {target!r}; one of {list(TARGETS)}")
-        action = e["action"]
-        if action not in ACTIONS[target]:
             raise ValueError(
-                f"{w}.action: {action!r} is not an action of {target!r}; "
-                f"one of {list(ACTIONS[target])}"
+                f"{where}[{i}]: an event is a table/object with time, target, action, value"
             )
-        t = _number(e["time"], rng, f"{w}.time")
-        value = _number(e["value"], rng, f"{w}.value")
-        until = _number(e["until"], rng, f"{w}.until") if "until" in e else math.inf
-        if t < 0:
-            raise ValueError(f"{w}.time: must be >= 0, got {t}")
-        if until <= t:
-            raise ValueError(f"{w}.until: must be after time ({until} <= {t})")
-        if action == "loss" and not 0.0 <= value < 1.0:
-            raise ValueError(f"{w}.value: a loss of effectiveness is in [0, 1), got {value}")
-        if target == "mass" and action == "set" and not value > 0:
-            raise ValueError(f"{w}.value: mass must be positive, got {value}")
+        keys = e.keys()
+        if not keys <= _EVENT_KEYS:
+            extra = set(e) - _EVENT_KEYS
+            raise ValueError(f"{where}[{i}]: unknown key(s) {sorted(map(str, extra))}")
+        if not _REQUIRED_KEYS <= keys:
+            missing = next(k for k in ("time", "target", "action", "value") if k not in e)
+            raise ValueError(f"{where}[{i}]: missing key {missing!r}")
+        target, action = e["target"], e["action"]
+        actions = ACTIONS.get(target) if isinstance(target, str) else None
+        if actions is None:
+            raise ValueError(
+                f"{where}[{i}].target: unknown target {_short(target)}; one of {list(TARGETS)}"
+            )
+        if action not in actions:
+            raise ValueError(
+                f"{where}[{i}].action: {_short(action)} is not an action of {target!r}; "
+                f"one of {list(actions)}"
+            )
+        # plain finite floats directly (most events); anything else, in list order
+        # (random draws), through _number
+        t, value, until = e["time"], e["value"], e.get("until", math.inf)
+        if not (type(t) is float and t - t == 0.0):
+            t = _number(t, rng, f"{where}[{i}].time")
+        if not (type(value) is float and value - value == 0.0):
+            value = _number(value, rng, f"{where}[{i}].value")
+        if not (type(until) is float and until - until == 0.0) and "until" in keys:
+            until = _number(until, rng, f"{where}[{i}].until")
+        if t < 0 or until <= t or action == "loss" or target == "mass":
+            _check_event(f"{where}[{i}]", t, until, target, action, value)
         out.append({"time": t, "target": target, "action": action, "value": value, "until": until})
     return out
+
+
+def _check_event(w: str, t: float, until: float, target: str, action: str, value: float) -> None:
+    if t < 0:
+        raise ValueError(f"{w}.time: must be >= 0, got {t}")
+    if until <= t:
+        raise ValueError(f"{w}.until: must be after time ({until} <= {t})")
+    if action == "loss" and not 0.0 <= value < 1.0:
+        raise ValueError(f"{w}.value: a loss of effectiveness is in [0, 1), got {value}")
+    if target == "mass" and action == "set" and not value > 0:
+        raise ValueError(f"{w}.value: mass must be positive, got {value}")
+
+
+# The 15 channels of the injector's state: per rotor the loss product and the bias sum, each
+# disturbance, the mass. An event acts on exactly one of them.
+_LOSS, _SUM, _SET_ADD = 0, 1, 2
+_KINDS = (_LOSS,) * 4 + (_SUM,) * 4 + (_SET_ADD,) * (len(DISTURBANCES) + 1)
+_NAMES = tuple(f"{r} effectiveness" for r in ROTORS) + tuple(f"{r} bias" for r in ROTORS)
+_NAMES += DISTURBANCES + ("mass",)
+_MASS = len(_KINDS) - 1
+
+
+def _channel(e: dict) -> int:
+    tg = e["target"]
+    if tg in ROTORS:
+        return ROTORS.index(tg) + (0 if e["action"] == "loss" else 4)
+    return 8 + DISTURBANCES.index(tg) if tg != "mass" else _MASS
+
+
+class _Channel:
+    """The active events of one channel, in application order, and its running fold.
+
+    ``ops`` holds each event's operand: ``1 - g`` of a loss (the fold multiplies), the value
+    of a bias or an ``add`` (the fold adds) or of a ``set`` (the fold restarts from it). The
+    channel's value is the fold from the last active ``set`` (at position ``q``; from
+    ``base`` if none) over the events after it; ``tail`` keeps the fold after each of
+    those, so that an event that starts costs one operation and one that ends refolds only
+    the events after it.
+    """
+
+    __slots__ = ("step", "base", "ranks", "ops", "sets", "q", "tail", "dirty")
+
+    def __init__(self, kind: int, base: float):
+        self.step = operator.mul if kind == _LOSS else operator.add
+        self.base = base
+        self.ranks: list[int] = []  # ranks in the channel's time-ordered events, ascending
+        self.ops: list[float] = []
+        self.sets: list[int] = []  # ranks of the active ``set`` events, ascending
+        self.q = -1  # position of the last active ``set`` in ``ranks`` (-1: none)
+        self.tail: list[float] = []
+        self.dirty: int | None = None  # first offset of ``tail`` to refold (None: valid)
+
+    def _mark(self, offset: int) -> None:
+        self.dirty = offset if self.dirty is None else min(self.dirty, offset)
+
+    def remove(self, rank: int, is_set: bool) -> None:
+        pos = bisect.bisect_left(self.ranks, rank)
+        del self.ranks[pos], self.ops[pos]
+        if pos < self.q:  # before the last ``set``: the value does not change
+            self.q -= 1
+            if is_set:
+                del self.sets[bisect.bisect_left(self.sets, rank)]
+        elif pos == self.q:  # the last ``set`` itself: the fold restarts from the one before
+            self.sets.pop()
+            self.q = bisect.bisect_left(self.ranks, self.sets[-1]) if self.sets else -1
+            self._mark(0)
+        else:
+            self._mark(pos - self.q - 1)
+
+    def append(self, rank: int, op: float, is_set: bool) -> None:
+        self.ranks.append(rank)
+        self.ops.append(op)
+        if is_set:
+            self.sets.append(rank)
+            self.q = len(self.ranks) - 1
+            self.tail, self.dirty = [], None
+        elif self.dirty is None:
+            x = self.tail[-1] if self.tail else self._start()
+            self.tail.append(self.step(x, op))
+
+    def _start(self) -> float:
+        return self.ops[self.q] if self.q >= 0 else self.base
+
+    def value(self) -> float:
+        """The fold over the active events, left to right as they apply."""
+        if self.dirty is not None:
+            offset, self.dirty = self.dirty, None
+            del self.tail[offset:]
+            x = self.tail[-1] if self.tail else self._start()
+            folded = itertools.accumulate(self.ops[self.q + 1 + offset :], self.step, initial=x)
+            self.tail.extend(itertools.islice(folded, 1, None))
+        return self.tail[-1] if self.tail else self._start()
+
+
+def event_table(events: Sequence[dict], mass0: float) -> tuple[list[float], np.ndarray]:
+    """The breakpoints and the injector's state in force from each of them.
+
+    Parameters
+    ----------
+    events : sequence of dict
+        Resolved events (:func:`parse_events`).
+    mass0 : float
+        Mass [kg] before any mass event.
+
+    Returns
+    -------
+    (list of float, numpy.ndarray)
+        The sorted breakpoints (0, every start and every finite end) and, one row per
+        breakpoint, the 15 values effectiveness[4], bias[4] [N], disturbances[6] [N, N m],
+        mass [kg] over the events with ``time <= t < until``, applied in time order (ties:
+        list order).
+
+    Raises
+    ------
+    ValueError
+        The events make the mass non-positive or a value non-finite at a breakpoint (the
+        earliest one).
+
+    Notes
+    -----
+    Each channel is swept over its own events: it keeps the active ones in application
+    order with its running fold (:class:`_Channel`), so that a start costs one operation
+    and an end refolds only the events after it that follow the channel's last ``set``.
+    Every value is therefore the same floating-point fold, bit for bit, as applying all
+    the active events in order, at a cost of O(N log N) plus, per ending event, the later
+    events of its channel still active then (folded in C). The channels' values are then
+    laid out on the common breakpoints in one vectorised step.
+    """
+    if not (mass0 > 0 and math.isfinite(mass0)):
+        raise ValueError(f"mass0 must be a finite positive mass, got {mass0!r} kg")
+    ordered = sorted(events, key=lambda e: e["time"])  # stable: list order on ties
+    by_channel: list[list[dict]] = [[] for _ in _KINDS]
+    for e in ordered:
+        by_channel[_channel(e)].append(e)
+    base = [1.0] * 4 + [0.0] * (4 + len(DISTURBANCES)) + [float(mass0)]
+    swept = [_sweep(c, evs, base[c]) for c, evs in enumerate(by_channel)]
+    failures = [f for _, _, f in swept if f is not None]
+    if failures:
+        raise ValueError(min(failures)[2])
+    points = sorted({0.0}.union(*(pts for pts, _, _ in swept)))
+    at = np.asarray(points)
+    state = np.empty((len(points), len(base)))
+    for c, (pts, vals, _) in enumerate(swept):
+        i = np.searchsorted(np.asarray(pts), at, side="right") - 1  # the channel's last change
+        state[:, c] = np.asarray(vals + [base[c]])[i]  # i = -1, before the first: base
+    return points, state
+
+
+def _sweep(
+    c: int, events: list[dict], base: float
+) -> tuple[list[float], list[float], tuple[float, int, str] | None]:
+    """Channel ``c`` over its own ``events`` (in application order): its breakpoints, its
+    value from each, and the first failure ``(time, channel, message)`` if any."""
+    ch = _Channel(_KINDS[c], base)
+    is_set = [e["action"] == "set" for e in events]
+    ops = [1.0 - e["value"] if e["action"] == "loss" else e["value"] for e in events]
+    ending = sorted(
+        (r for r, e in enumerate(events) if e["until"] != math.inf),
+        key=lambda r: events[r]["until"],
+    )
+    ends = [events[r]["until"] for r in ending]
+    times = [e["time"] for e in events]
+    points = sorted({*times, *ends})
+    values: list[float] = []
+    started = ended = 0
+    n_start, n_end = len(times), len(ends)
+    for tb in points:
+        while ended < n_end and ends[ended] <= tb:
+            r = ending[ended]
+            ch.remove(r, is_set[r])
+            ended += 1
+        while started < n_start and times[started] <= tb:
+            ch.append(started, ops[started], is_set[started])
+            started += 1
+        v = ch.value()
+        if not (v - v == 0.0 and (c != _MASS or v > 0)):
+            what = f"mass non-positive ({v} kg)" if c == _MASS and v - v == 0.0 else None
+            what = what or f"{_NAMES[c]} non-finite"
+            return points, values, (tb, c, f"events make the {what} at t={tb} s")
+        values.append(v)
+    return points, values, None
+
+
+def check_events(events: Sequence[dict], mass0: float) -> None:
+    """Refuse what :func:`event_table` would refuse, without building the whole table.
+
+    The mass is walked over the mass events alone (it changes at their breakpoints only);
+    the other channels are built only when their values could overflow a float.
+
+    Raises
+    ------
+    ValueError
+        The same message as :func:`event_table`.
+    """
+    event_table([e for e in events if e["target"] == "mass"], mass0)
+    if sum(abs(e["value"]) for e in events) > 1e300:  # a sum could pass the float range
+        event_table(events, mass0)
+
+
+def _require_mass0(mass0: float) -> None:
+    if not (mass0 > 0 and math.isfinite(mass0)):
+        raise ValueError(f"parameter 'mass0' must be finite and positive, got {mass0}")
 
 
 @dataclass(frozen=True)
@@ -175,53 +397,36 @@ class FaultInjector(Component):
 
     def __init__(self, params: InjectorParams | None = None, t0: float = 0.0):
         super().__init__(params, t0)
-        if not self.p.mass0 > 0:
-            raise ValueError(f"parameter 'mass0' must be positive, got {self.p.mass0}")
+        _require_mass0(self.p.mass0)
         self.events = parse_events(self.p.events, self.p.seed)
         self._build_table()
 
+    @classmethod
+    def check_params(cls, params: InjectorParams) -> None:
+        """What building the injector checks, without building its event table."""
+        _require_mass0(params.mass0)
+        check_events(parse_events(params.events, params.seed), params.mass0)
+
     def _build_table(self) -> None:
         """Precompute the piecewise-constant effect of the events between breakpoints."""
-        points = sorted(
-            {0.0}
-            | {e["time"] for e in self.events}
-            | {e["until"] for e in self.events if math.isfinite(e["until"])}
-        )
-        ordered = sorted(self.events, key=lambda e: e["time"])  # stable: list order on ties
-        self.breaks = points
-        self.table = [self._state_at(tb, ordered) for tb in points]
+        self.breaks, self.table = event_table(self.events, self.p.mass0)
+        self._last = -2  # the breakpoint whose row ``_state`` holds
+        self._state: list[float] = []
 
-    def _state_at(self, t: float, ordered: list[dict]) -> tuple:
-        eff = [1.0] * 4
-        bias = [0.0] * 4
-        d = dict.fromkeys(DISTURBANCES, 0.0)
-        mass = self.p.mass0
-        for e in ordered:
-            if not e["time"] <= t < e["until"]:
-                continue
-            tg, a, v = e["target"], e["action"], e["value"]
-            if tg in ROTORS:
-                i = ROTORS.index(tg)
-                if a == "loss":
-                    eff[i] *= 1.0 - v
-                else:
-                    bias[i] += v
-            elif tg == "mass":
-                mass = v if a == "set" else mass + v
-            else:
-                d[tg] = v if a == "set" else d[tg] + v
-        if not mass > 0:
-            raise ValueError(f"events make the mass non-positive ({mass} kg) at t={t} s")
-        return tuple(eff), tuple(bias), tuple(d[k] for k in DISTURBANCES) + (mass,)
+    def _row(self, t: float) -> list[float]:
+        i = bisect.bisect_right(self.breaks, t + TIME_EPS) - 1
+        if i != self._last:  # the state changes at breakpoints only: one conversion each
+            self._last, self._state = i, self.table[max(i, 0)].tolist()
+        return self._state
 
     def active(self, t: float) -> tuple:
         """``(effectiveness[4], bias[4], disturbances[6] + mass)`` in force at ``t``."""
-        i = bisect.bisect_right(self.breaks, t + TIME_EPS) - 1
-        return self.table[max(i, 0)]
+        r = self._row(t)
+        return tuple(r[0:4]), tuple(r[4:8]), tuple(r[8:])
 
     def evaluate(self, t: float, u: Sequence[float]) -> list[float]:
-        eff, bias, rest = self.active(t)
-        return [eff[i] * u[i] + bias[i] for i in range(4)] + list(rest)
+        r = self._row(t)
+        return [r[i] * u[i] + r[4 + i] for i in range(4)] + r[8:]
 
     def advance(self, t: float, h: float, u: Sequence[float]) -> None:
         """Stateless between events: the table depends on time only."""

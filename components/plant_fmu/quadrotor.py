@@ -334,6 +334,8 @@ class QuadrotorModel(Component):
         tau = float(p.tau_motor)
         if not tau >= 0.0:
             raise ValueError(f"tau_motor must be >= 0 s, got {p.tau_motor!r}")
+        if not (p.max_substep > 0.0 and math.isfinite(p.max_substep)):
+            raise ValueError(f"max_substep must be finite and > 0 s, got {p.max_substep!r}")
         self.lag = tau > 0.0
         self.ground = bool(p.ground)
         self.plain = not (self.lag or self.ground)  # the paper's path

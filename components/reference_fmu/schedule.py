@@ -99,6 +99,8 @@ def parse_schedule(text_or_rows, where: str = "schedule") -> list[tuple[float, .
             vals = tuple(float(v) for v in row)
         except (TypeError, ValueError):
             raise ValueError(f"{where}[{i}]: non-numeric value in {row!r}") from None
+        except OverflowError:  # an integer beyond the float range
+            raise ValueError(f"{where}[{i}]: non-finite value in {str(row)[:80]}") from None
         if not all(math.isfinite(v) for v in vals):
             raise ValueError(f"{where}[{i}]: non-finite value in {row!r}")
         out.append(vals)

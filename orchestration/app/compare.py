@@ -100,49 +100,93 @@ def _num(v: Any, nd: int = 3) -> str:
 
 
 # -- tables --------------------------------------------------------------------------------
-def overall_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
-    head = ["controller", "outcome", "crash time [s]"]
-    head += [f"RMSE {a}" for a in AXES] + [f"max abs {a}" for a in AXES]
-    head += ["worst EoS pos [m]", "worst EoS psi [rad]", "max recovery [s]"]
-    head += [f"effort int u{i}^2" for i in range(1, 5)] + [f"peak abs u{i}" for i in range(1, 5)]
-    head += [f"TV u{i}" for i in range(1, 5)] + ["min F [N]", "max F [N]"]
+AXIS_UNITS = {"x": "m", "y": "m", "z": "m", "psi": "rad"}
+U_UNITS = {"u1": "N", "u2": "N", "u3": "N", "u4": "N m"}
+
+
+def _recovery_cell(m: dict) -> str:
+    evs = _get(m, "recovery", "events", default=[]) or []
+    missed = sum(1 for e in evs if e.get("recovery_time") is None)
+    if missed:
+        return f"not recovered after {missed} of {len(evs)} events"
+    return _num(_get(m, "headline", "recovery_time_max"), 2) if evs else "no events"
+
+
+def outcome_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """Outcome, tracking verdict and the headline figures, one row per controller."""
+    head = ["controller", "outcome", "crash time [s]", "tracking", "worst EoS pos [m]"]
+    head += ["worst EoS psi [rad]", "max recovery [s]"]
     rows = []
     for r in results:
         s = r["summary"]
         m = s.get("metrics", {})
         o = s["outcome"]
+        v = s.get("tracking") or {}
+        failed = len(v.get("failed", []))
+        verdict = v.get("status", "n/a") + (f" ({failed} items)" if failed else "")
         row = [r["label"], o["status"], _num(o["time"], 2) if o["status"] != "completed" else "-"]
-        row += [_num(_get(m, "tracking", "overall", a, "rmse")) for a in AXES]
-        row += [_num(_get(m, "tracking", "overall", a, "max_abs")) for a in AXES]
-        evs = _get(m, "recovery", "events", default=[]) or []
-        missed = sum(1 for e in evs if e.get("recovery_time") is None)
-        rec = (
-            f"not recovered after {missed} of {len(evs)} events"
-            if missed
-            else _num(_get(m, "headline", "recovery_time_max"), 2)
-            if evs
-            else "no events"
-        )
-        row += [
-            _num(_get(m, "headline", "end_of_segment_pos_max"), 4),
-            _num(_get(m, "headline", "end_of_segment_psi_max"), 4),
-            rec,
-        ]
-        for key in ("integral_u2", "peak_abs", "total_variation"):
-            row += [
-                _num(_get(m, "control_effort", "overall", f"u{i}", key), 1) for i in range(1, 5)
-            ]
-        row += [
-            _num(_get(m, "thrust", "effective", "min"), 1),
-            _num(_get(m, "thrust", "effective", "max"), 1),
-        ]
+        row += [verdict, _num(_get(m, "headline", "end_of_segment_pos_max"), 4)]
+        row += [_num(_get(m, "headline", "end_of_segment_psi_max"), 4), _recovery_cell(m)]
         rows.append(row)
     return head, rows
 
 
-def segment_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
-    head = ["segment", "controller"] + [f"RMSE {a}" for a in AXES] + [f"max abs {a}" for a in AXES]
-    head += ["EoS x", "EoS y", "EoS z", "EoS psi"]
+def tracking_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """RMSE and largest |error| over the whole run, per axis with its unit."""
+    head = ["controller"] + [f"RMSE {a} [{u}]" for a, u in AXIS_UNITS.items()]
+    head += [f"max abs e_{a} [{u}]" for a, u in AXIS_UNITS.items()]
+    rows = []
+    for r in results:
+        m = r["summary"].get("metrics", {})
+        row = [r["label"]] + [_num(_get(m, "tracking", "overall", a, "rmse")) for a in AXES]
+        row += [_num(_get(m, "tracking", "overall", a, "max_abs")) for a in AXES]
+        rows.append(row)
+    return head, rows
+
+
+def effort_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """Control effort: the integral of u_i^2, the peak |u_i| and the total variation."""
+    head = ["controller"] + [f"int {u}^2 dt [{v}^2 s]" for u, v in U_UNITS.items()]
+    head += [f"peak abs {u} [{v}]" for u, v in U_UNITS.items()]
+    head += [f"TV {u} [{v}]" for u, v in U_UNITS.items()]
+    rows = []
+    for r in results:
+        m = r["summary"].get("metrics", {})
+        row = [r["label"]]
+        for key in ("integral_u2", "peak_abs", "total_variation"):
+            row += [_num(_get(m, "control_effort", "overall", u, key), 1) for u in U_UNITS]
+        rows.append(row)
+    return head, rows
+
+
+def thrust_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """Rotor thrust range: applied (the plant's, when it reports it) and effective."""
+    head = ["controller", "min applied F [N]", "max applied F [N]", "min effective F [N]"]
+    head += ["max effective F [N]", "time saturated [s]", "time allocation clipped [s]"]
+    rows = []
+    for r in results:
+        m = r["summary"].get("metrics", {})
+        h = _get(m, "headline", default={}) or {}
+        rows.append(
+            [
+                r["label"],
+                _num(h.get("thrust_applied_min"), 1),
+                _num(h.get("thrust_applied_max"), 1),
+                _num(_get(m, "thrust", "effective", "min"), 1),
+                _num(_get(m, "thrust", "effective", "max"), 1),
+                _num(h.get("time_saturated"), 2)
+                if h.get("time_saturated") is not None
+                else "no rotor limit",
+                _num(h.get("time_allocation_clipped"), 2)
+                if h.get("time_allocation_clipped") is not None
+                else "no allocation limit",
+            ]
+        )
+    return head, rows
+
+
+def _per_segment(results: list[dict], cells, n_cells: int) -> list[list[str]]:
+    """Rows ``segment, controller, cells(seg, eos)`` for every Table 3 segment."""
     rows = []
     nseg = max(
         len(_get(r["summary"], "metrics", "tracking", "segments", default=[])) for r in results
@@ -153,21 +197,42 @@ def segment_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
             seg = _get(m, "tracking", "segments", i)
             eos = _get(m, "end_of_segment", "segments", i) or _get(m, "end_of_segment", i)
             if seg is None:
-                rows.append([f"#{i + 1}", r["label"]] + ["n/a (no data)"] * 12)
+                rows.append([f"#{i + 1}", r["label"]] + ["n/a (no data)"] * n_cells)
                 continue
-            row = [f"#{i + 1} {seg['t_start']:g}-{seg['t_end']:g} s", r["label"]]
-            row += [_num(_get(seg, a, "rmse")) for a in AXES]
-            row += [_num(_get(seg, a, "max_abs")) for a in AXES]
-            row += [_num(_get(eos, a), 4) for a in AXES]
-            rows.append(row)
-    return head, rows
+            rows.append([f"#{i + 1} {seg['t_start']:g}-{seg['t_end']:g} s", r["label"]])
+            rows[-1] += cells(seg, eos)
+    return rows
+
+
+def segment_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """RMSE and largest |error| per Table 3 segment."""
+    head = ["segment", "controller"] + [f"RMSE {a} [{u}]" for a, u in AXIS_UNITS.items()]
+    head += [f"max abs e_{a} [{u}]" for a, u in AXIS_UNITS.items()]
+
+    def cells(seg, eos):
+        return [_num(_get(seg, a, "rmse")) for a in AXES] + [
+            _num(_get(seg, a, "max_abs")) for a in AXES
+        ]
+
+    return head, _per_segment(results, cells, 8)
+
+
+def end_of_segment_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """Largest and mean |error| over the last second of each Table 3 segment."""
+    head = ["segment", "controller"] + [f"EoS max {a} [{u}]" for a, u in AXIS_UNITS.items()]
+    head += [f"EoS mean {a} [{u}]" for a, u in AXIS_UNITS.items()]
+
+    def cells(seg, eos):
+        return [_num(_get(eos, a), 4) for a in AXES] + [_num(_get(eos, "mean", a), 4) for a in AXES]
+
+    return head, _per_segment(results, cells, 8)
 
 
 def step_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
     head = [
         "step at [s]",
         "axis",
-        "from -> to",
+        "from -> to [m; rad for psi]",
         "controller",
         "settling 2 % [s]",
         "settling 0.1 [s]",
@@ -195,31 +260,38 @@ def step_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
     return head, rows
 
 
+def _reference_step_times(results: list[dict]) -> set[float]:
+    """Times [s] at which a reference segment starts (the Table 3 steps)."""
+    out: set[float] = set()
+    for r in results:
+        segs = _get(r["summary"], "metrics", "segments", default=[]) or []
+        out.update(float(seg["t_start"]) for seg in segs[1:])
+    return out
+
+
 def recovery_table(results: list[dict]) -> tuple[list[str], list[list[str]]]:
-    head = [
-        "event at [s]",
-        "event",
-        "controller",
-        "peak |e| x",
-        "peak |e| y",
-        "peak |e| z",
-        "peak |e| psi",
-        "recovery into 0.1 m [s]",
-    ]
+    """Peak error and recovery after each fault or disturbance event. An event at the time
+    of a reference step is marked: its window holds the step's transient too, so its
+    figures are not the fault's alone (the steps have their own table)."""
+    head = ["event at [s]", "event", "with a reference step", "controller"]
+    head += [f"peak abs e_{a} [{u}]" for a, u in AXIS_UNITS.items()]
+    head += ["recovery into 0.1 m [s]"]
     rows = []
+    steps = _reference_step_times(results)
     evs: dict[float, tuple[str, dict[str, dict]]] = {}
     for r in results:
         for e in _get(r["summary"], "metrics", "recovery", "events", default=[]) or []:
             evs.setdefault(e["time"], (e.get("label", ""), {}))[1][r["label"]] = e
     for t, (label, per) in sorted(evs.items()):
+        with_step = "yes" if any(abs(t - ts) < 1e-6 for ts in steps) else "no"
         for r in results:
             e = per.get(r["label"])
             if e is None:
-                rows.append([f"{t:g}", label, r["label"]] + ["n/a (no data)"] * 5)
+                rows.append([f"{t:g}", label, with_step, r["label"]] + ["n/a (no data)"] * 5)
                 continue
             rec = e.get("recovery_time")
             rows.append(
-                [f"{t:g}", label, r["label"]]
+                [f"{t:g}", label, with_step, r["label"]]
                 + [_num(_get(e, "peak_abs", a)) for a in AXES]
                 + [_num(rec, 2) if rec is not None else "not recovered"]
             )
@@ -300,7 +372,7 @@ def _html_table(head, rows) -> str:
     body = "".join(
         "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in rows
     )
-    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
+    return f"<div class='tw'><table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table></div>"
 
 
 def _inline(text: str) -> str:
@@ -340,10 +412,14 @@ def write_reports(
     runs = {r["label"]: pd.read_pickle(r["frame"]) for r in results}
     figs = plots.figure_set(runs, out, events)
     sections = [
-        ("Overall", overall_table(results)),
-        ("Per Table 3 segment", segment_table(results)),
-        ("Steps: settling and overshoot", step_table(results)),
-        ("After each event: peak error and recovery", recovery_table(results)),
+        ("Outcome and tracking verdict", outcome_table(results)),
+        ("Tracking error over the run", tracking_table(results)),
+        ("Control effort", effort_table(results)),
+        ("Rotor thrust", thrust_table(results)),
+        ("Per Table 3 segment: tracking error", segment_table(results)),
+        ("Per Table 3 segment: end-of-segment error (last second)", end_of_segment_table(results)),
+        ("Reference steps: settling and overshoot", step_table(results)),
+        ("Fault and disturbance events: peak error and recovery", recovery_table(results)),
     ]
     verdict = verdicts(results)
     md = [f"# {title}", ""] + intro + ["", "## Verdict", ""] + [f"- {v}" for v in verdict] + [""]
@@ -355,7 +431,8 @@ def write_reports(
 
     css = (
         "body{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em}"
-        "table{border-collapse:collapse;font-size:12px;margin-bottom:1.5em}"
+        ".tw{overflow-x:auto;margin-bottom:1.5em}"
+        "table{border-collapse:collapse;font-size:12px}"
         "td,th{border:1px solid #bbb;padding:3px 6px;text-align:right}"
         "th{background:#eee}td:first-child,td:nth-child(2){text-align:left}"
         "img{max-width:100%;border:1px solid #ddd;margin:0.5em 0}"

@@ -30,7 +30,7 @@ def resolve_controller(name: str, fmu_dir: Path) -> tuple[Path, str | None]:
     ------
     UavCosimError
         Unknown name, a controller missing from this checkout, or a user FMU that does
-        not exist.
+        not exist or cannot be an FMU (:func:`orchestration.inputs.check_fmu`).
     """
     key = name.lower()
     if key in CONTROLLERS:
@@ -48,6 +48,9 @@ def resolve_controller(name: str, fmu_dir: Path) -> tuple[Path, str | None]:
         )
     if not path.exists():
         raise UavCosimError(f"--controller: FMU file not found: {path}")
+    from ..inputs import check_fmu
+
+    check_fmu(path, "--controller")
     return path, None
 
 
@@ -100,6 +103,6 @@ def controller_variables(path: Path, model: str | None) -> set[str] | None:
     which declares every parameter a track sets)."""
     if model is not None:
         return None
-    from fmpy import read_model_description
+    from ..modeldesc import read_description
 
-    return {v.name for v in read_model_description(str(path), validate=False).modelVariables}
+    return {v.name for v in read_description(path, "--controller").modelVariables}

@@ -29,12 +29,16 @@ from typing import Any
 
 from ..registry import CONTROLLERS, REALISTIC_LOOP_MODELS, get_model
 from ..system import DEFAULT_STEP, System
-from ..uav.tracks import F_MAX, REALISTIC
+from ..uav.outcome import OutcomeRules
+from ..uav.tracks import F_MAX, REALISTIC, Track
+from ..uav.verdict import EOS_POS, EOS_PSI
+from ..uav.verdict import RECOVERY as RECOVERY_LIMIT
 from .fanout import Finished, Job, fan_out
 
-EOS_POS, EOS_PSI, BAND, RECOVERY_LIMIT, TOUCHDOWN_LIMIT = 0.1, 0.05, 0.1, 5.0, 1.0
+TOUCHDOWN_LIMIT = OutcomeRules().touchdown_speed_max  # [m/s]
 SCENARIOS = ("paper-feasible", "nominal", "rotor-loss", "bias", "gust")
 STEPS = (DEFAULT_STEP, 0.010)  # [s] paper-feasible is flown at both
+ROBUSTNESS_SEEDS = (1, 2, 3)  # other sensor-noise draws for the QANFTC on paper-feasible
 
 
 @dataclass(frozen=True)
@@ -45,10 +49,12 @@ class Flight:
     scenario: str
     step: float  # [s]
     figures: bool = False
+    sensor_seed: int | None = None  # None: the track's own seed
 
     @property
     def label(self) -> str:
-        return f"{self.controller}-{self.scenario}-{self.step * 1000:g}ms"
+        seed = "" if self.sensor_seed is None else f"-seed{self.sensor_seed}"
+        return f"{self.controller}-{self.scenario}-{self.step * 1000:g}ms{seed}"
 
 
 def flights(quick: bool = False) -> list[Flight]:
@@ -57,6 +63,11 @@ def flights(quick: bool = False) -> list[Flight]:
     out = [Flight(m, "paper-feasible", h, figures=h == DEFAULT_STEP) for h in STEPS for m in models]
     if not quick:
         out += [Flight(m, sc, DEFAULT_STEP) for sc in SCENARIOS[1:] for m in models]
+        out += [
+            Flight(models[0], "paper-feasible", h, sensor_seed=k)
+            for k in ROBUSTNESS_SEEDS
+            for h in STEPS
+        ]
     return out
 
 
@@ -65,7 +76,7 @@ def judge(summary: dict[str, Any], f_max: float = F_MAX) -> dict[str, Any]:
     m = summary.get("metrics") or {}
     head = m.get("headline") or {}
     outcome = summary["outcome"]
-    eos = (m.get("end_of_segment") or {}).get("segments") or []
+    eos = [s for s in (m.get("end_of_segment") or {}).get("segments") or [] if not s.get("partial")]
     mean = {a: max((s["mean"][a] for s in eos), default=math.nan) for a in ("x", "y", "z", "psi")}
     recovery = {
         f"{e['time']:g}": e["recovery_time"] for e in (m.get("recovery") or {}).get("events", [])
@@ -98,26 +109,28 @@ def judge(summary: dict[str, Any], f_max: float = F_MAX) -> dict[str, Any]:
 
 def in_process_system(
     controller: str,
-    scenario: str,
+    scenario: Any,
     step: float,
     controller_parameters: dict[str, Any] | None = None,
     stop_time: float | None = None,
+    track: Track = REALISTIC,
 ) -> System:
-    """The realistic loop of ``controller`` on ``scenario`` with the pure components
-    in-process (no FMU, no build): the same code the FMUs run, for quick studies."""
+    """The loop of ``controller`` on ``scenario`` (a name, a file or a ``Scenario``) in
+    ``track`` (the realistic one by default) with the pure components in-process (no FMU,
+    no build): the same code the FMUs run."""
     from ..registry import INJECTOR_MODEL, PLANT_MODEL, REFERENCE_MODEL, SENSOR_MODEL
-    from ..scenario import get_scenario, standard_system
+    from ..scenario import Scenario, get_scenario, standard_system
 
-    sc = get_scenario(scenario)
+    sc = scenario if isinstance(scenario, Scenario) else get_scenario(scenario)
     system = standard_system(
         Path(get_model(controller).fmu_file),
         Path("."),
         sc,
         step=step,
         stop_time=stop_time,
-        track=REALISTIC,
+        track=track,
         controller_parameters=controller_parameters,
-        name=f"{controller}-{scenario}",
+        name=f"{controller}-{sc.name}",
     )
     models = {
         "reference": REFERENCE_MODEL,
@@ -165,6 +178,8 @@ def fly(flight: Flight, fmu_dir: str, out_dir: str) -> dict[str, Any]:
         track=REALISTIC,
         name=flight.label,
     )
+    if flight.sensor_seed is not None:
+        system.instances["sensor"].parameters["seed"] = flight.sensor_seed
     out = Path(out_dir) / flight.label
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -176,6 +191,7 @@ def fly(flight: Flight, fmu_dir: str, out_dir: str) -> dict[str, Any]:
         "controller": flight.controller,
         "scenario": flight.scenario,
         "step": flight.step,
+        "sensor_seed": flight.sensor_seed,
         "wall_time_s": wall,
         **judge(summary),
     }
@@ -208,8 +224,9 @@ def _row(r: dict[str, Any]) -> str:
     rec = " / ".join(f"{k}: {_cell(v, 2)}" for k, v in r["recovery"].items()) or "-"
     td = ", ".join(f"{t['speed']:.2f}" for t in r["touchdowns"]) or "-"
     lo, hi = r["thrust_applied"]
+    seed = "" if r.get("sensor_seed") is None else f" (sensor seed {r['sensor_seed']})"
     return (
-        f"| {get_model(r['controller']).key} | {r['scenario']} | {r['step'] * 1000:g} ms | "
+        f"| {get_model(r['controller']).key} | {r['scenario']}{seed} | {r['step'] * 1000:g} ms | "
         f"{status} | {_cell(lo, 2)} .. {_cell(hi, 2)} | "
         f"{_cell(r['time_allocation_clipped'], 2)} / {_cell(r['time_saturated'], 2)} | "
         f"{_cell(w['x'])} / {_cell(w['y'])} / {_cell(w['z'])} / {_cell(w['psi'])} | "

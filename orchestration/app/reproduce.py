@@ -35,9 +35,11 @@ from ..errors import UavCosimError
 from ..registry import CONTROLLERS, LOOP_MODELS, REALISTIC_LOOP_MODELS, get_model
 from ..system import DEFAULT_STEP, DEFAULT_STOP_TIME
 from ..uav.tracks import DEFAULT_TRACK, get_track
+from ..uav.verdict import BAND, EOS_POS, EOS_PSI
+from ..uav.verdict import RECOVERY as RECOVERY_LIMIT
 from .fanout import Finished, Job, fan_out
 
-EOS_POS, EOS_PSI, BAND, RECOVERY_LIMIT, GROWTH_LIMIT = 0.1, 0.05, 0.1, 5.0, 1.5
+GROWTH_LIMIT = 1.5  # largest growth ratio of the adaptive estimates over the long runs
 ESTIMATE_PREFIXES = ("eta1_", "eps_", "W_norm_", "eta_")
 SCHEDULE_END = DEFAULT_STOP_TIME  # [s] end of the Table 3 schedule; references held after
 LONG_STOP = 200.0  # [s] stop time of the boundedness runs

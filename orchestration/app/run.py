@@ -15,10 +15,12 @@ from typing import Any
 from ..engine.master import RunResult, simulate
 from ..engine.watchdog import DEFAULT_STEP_TIMEOUT, SignalStop
 from ..errors import UavCosimError
+from ..provenance import utc_now
 from ..registry import DEFAULT_CONTROLLER
 from ..results import RESULTS_ROOT, write_summary
 from ..system import DEFAULT_ALGORITHM, DEFAULT_STEP, System, load_system
 from ..uav.tracks import DEFAULT_TRACK
+from ..uav.verdict import TrackingRules
 from .controllers import controller_variables, prepare_loop, resolve_controller
 from .folders import ResultsFolder, check_out, new_run_path
 
@@ -59,6 +61,10 @@ class RunRequest:
         Draw the PNG figures.
     step_timeout : float, optional
         Wall time [s] one tick may take (the watchdog); None: no watchdog.
+    tracking : TrackingRules, optional
+        Thresholds of the tracking verdict [the defaults of :mod:`..uav.verdict`].
+    command : list of str, optional
+        The command line, for the summary's provenance [``sys.argv``].
     """
 
     fmu_dir: Path
@@ -75,6 +81,8 @@ class RunRequest:
     record_every: int = 1
     plots: bool = True
     step_timeout: float | None = DEFAULT_STEP_TIMEOUT
+    tracking: TrackingRules | None = None
+    command: list[str] | None = None
 
 
 @dataclass(frozen=True)
@@ -179,6 +187,15 @@ def build_system(req: RunRequest, note: Callable[[str], None] | None = None) -> 
     return system, label
 
 
+def _source(req: RunRequest) -> Path | None:
+    """The file the system came from: the system file or SSP, or a scenario file."""
+    if req.system_file is not None:
+        return req.system_file
+    if req.scenario is not None and Path(req.scenario).is_file():
+        return Path(req.scenario)
+    return None
+
+
 def run(
     req: RunRequest,
     start: Callable[[System, Path], StepProgress | None] | None = None,
@@ -207,6 +224,7 @@ def run(
     check_out(out, req.overwrite)
     with ResultsFolder(out, req.overwrite) as folder, SignalStop() as stop:
         progress = start(system, out) if start is not None else None
+        started = utc_now()
         result = simulate(
             system,
             csv_path=folder.path / "timeseries.csv",
@@ -216,7 +234,16 @@ def run(
             step_timeout=req.step_timeout,
         )
         try:
-            summary = write_summary(result, system, folder.path, plots=req.plots)
+            summary = write_summary(
+                result,
+                system,
+                folder.path,
+                plots=req.plots,
+                rules=req.tracking,
+                command=req.command,
+                started=started,
+                source=_source(req),
+            )
         finally:  # what was computed is kept, even if the summary could not be written
             folder.commit()
     return RunReport(result, summary, out)

@@ -63,20 +63,17 @@ def check_fmus(paths: Sequence[Path]) -> Iterator[FmuCheck]:
     Raises
     ------
     UavCosimError
-        A file that does not exist or whose model description cannot be read.
+        A file that does not exist, cannot be an FMU (not a regular file, not a zip, a
+        zip bomb, no ``modelDescription.xml``) or whose model description cannot be read.
     """
-    from fmpy import read_model_description
-
     from ..build import validate_fmu_file
     from ..contract import contract_diff
+    from ..modeldesc import read_description
 
     for p in paths:
         if not p.exists():
             raise UavCosimError(f"validate: FMU file not found: {p}")
+        model = read_description(p, "validate").modelName  # refuses what is no FMU
         problems = validate_fmu_file(p)
-        try:
-            model = read_model_description(str(p), validate=False).modelName
-        except Exception as e:  # noqa: BLE001 - fmpy raises bare Exception for bad files
-            raise UavCosimError(f"validate: cannot read {p}: {e}") from None
         role = ROLE_OF_MODEL.get(model, "controller")
         yield FmuCheck(p, model, role, problems, contract_diff(p, role))

@@ -6,11 +6,16 @@ benchmark and quick studies, the same component code without FMI.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import itertools
 import json
+import os
+import re
 import shutil
-from collections import deque
+import sys
+import threading
+from collections import OrderedDict, deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -71,12 +76,179 @@ def _logger_callback(logger_type):
     return _LOGGER
 
 
+# == pythonfmu instances: reuse, failed instances, process exit ==========================
+#
+# pythonfmu 0.7.0's binary (PySlaveInstance.cpp) leaks at every fmi2Instantiate (the class
+# lookup's MRO list and strings, about 1 KB; a sys.path entry and a namespace reference,
+# both repaired by components/common/fmi_slave.py) and re-executes the entry module. The
+# project's own FMUs are therefore instantiated once per (FMU, instance name) and process,
+# and reused through fmi2Reset, which makes a fresh slave object and leaks nothing: a
+# freed unit hands its reset instance to _POOL, the next unit of that FMU and name takes it.
+#
+# After a failed call, pythonfmu has already released its references to the slave
+# (handle_py_exception) and fmi2FreeInstance would release them again: such an instance is
+# never called again (no terminate, no free, its library stays loaded); _FAILED keeps what
+# its C++ side points to (the callbacks) alive.
+#
+# At exit, the C++ exit handlers destroy the library's static std::shared_ptr<PyState>
+# first and only then run its destructor function, which assigns to that destroyed
+# shared_ptr and decrements the count in the freed block: a write into freed heap memory,
+# and now and then glibc's "corrupted double-linked list" abort (exit 134) after a run that
+# completed. finalize_fmus() (registered with atexit) frees the pooled instances and resets
+# that pointer while it is valid, in every loaded pythonfmu library.
+
+# The entry module name of the project's FMUs (orchestration/build.py: unique_module + "_slave")
+_PROJECT_SLAVE_MODULE = re.compile(r"uavcosim_[a-z0-9_]+_[0-9a-f]{10}_slave")
+POOL_LIMIT = 32
+"""Reset pythonfmu instances kept for reuse, all FMUs together (least recently used go)."""
+
+
+class _Instance:
+    """A live fmi2Component with what its C side points to (fmpy slave, callbacks, token)."""
+
+    __slots__ = ("slave", "callbacks", "token")
+
+    def __init__(self, slave: Any, callbacks: Any, token: int):
+        self.slave, self.callbacks, self.token = slave, callbacks, token
+
+
+_POOL: OrderedDict[tuple, list[_Instance]] = OrderedDict()
+_POOL_LOCK = threading.Lock()
+_FAILED: list[_Instance] = []
+
+
+def _pool_take(key: tuple) -> _Instance | None:
+    with _POOL_LOCK:
+        idle = _POOL.get(key)
+        if not idle:
+            return None
+        inst = idle.pop()
+        if not idle:
+            del _POOL[key]
+        return inst
+
+
+def _pool_put(key: tuple, inst: _Instance) -> None:
+    with _POOL_LOCK:
+        _POOL.setdefault(key, []).append(inst)
+        _POOL.move_to_end(key)
+        evicted = []
+        while sum(len(v) for v in _POOL.values()) > POOL_LIMIT:
+            old_key, old = next(iter(_POOL.items()))
+            evicted.append(old.pop(0))
+            if not old:
+                del _POOL[old_key]
+    for e in evicted:
+        _free_instance(e)
+
+
+def _free_instance(inst: _Instance) -> None:
+    """fmi2FreeInstance, then close the instance's handle on its library."""
+    for release in (
+        lambda: inst.slave.fmi2FreeInstance(inst.slave.component),
+        inst.slave.freeLibrary,
+    ):
+        try:
+            release()
+        except Exception:  # noqa: BLE001 - teardown goes on whatever the instance says
+            pass
+    _ROUTES.pop(inst.token, None)
+
+
+def pooled_instances() -> int:
+    """How many reset pythonfmu instances wait for reuse in this process."""
+    with _POOL_LOCK:
+        return sum(len(v) for v in _POOL.values())
+
+
+class _DlPhdrInfo(ctypes.Structure):
+    """The leading fields of ``struct dl_phdr_info`` (``<link.h>``)."""
+
+    _fields_ = [("dlpi_addr", ctypes.c_void_p), ("dlpi_name", ctypes.c_char_p)]
+
+
+_DL_ITERATE_CB = ctypes.CFUNCTYPE(
+    ctypes.c_int, ctypes.POINTER(_DlPhdrInfo), ctypes.c_size_t, ctypes.c_void_p
+)
+
+
+def _loaded_libraries() -> list[str]:
+    """The names every loaded shared object was loaded under (``dl_iterate_phdr``),
+    deleted files included: ``dlopen(name, RTLD_NOLOAD)`` finds each of them."""
+    names: list[str] = []
+
+    def visit(info, _size, _data) -> int:
+        name = info.contents.dlpi_name
+        if name:
+            names.append(os.fsdecode(name))
+        return 0
+
+    try:
+        ctypes.CDLL(None).dl_iterate_phdr(_DL_ITERATE_CB(visit), None)
+    except (AttributeError, OSError):  # pragma: no cover - a libc without it
+        return []
+    return names
+
+
+def _reset_pythonfmu_states() -> int:
+    """Call ``finalizePythonInterpreter`` once in every loaded pythonfmu library (those
+    loaded outside this module too); the number of libraries reset."""
+    import _ctypes
+
+    mode = getattr(os, "RTLD_NOLOAD", 0) | getattr(os, "RTLD_LAZY", 1)
+    done: set[int] = set()
+    for path in _loaded_libraries():
+        try:
+            lib = ctypes.CDLL(path, mode=mode)  # only finds a loaded library, by name
+        except OSError:
+            continue
+        try:
+            fn = getattr(lib, "finalizePythonInterpreter", None)
+            address = ctypes.cast(fn, ctypes.c_void_p).value if fn is not None else None
+            if fn is not None and address not in done:
+                done.add(address or 0)
+                fn.restype = None
+                fn()
+        finally:
+            _ctypes.dlclose(lib._handle)  # the reference RTLD_NOLOAD added
+    return len(done)
+
+
+def finalize_fmus() -> None:
+    """Free every pooled pythonfmu instance (least recently used first), then reset each
+    loaded pythonfmu library's interpreter state while it is valid (see the note above).
+
+    Registered with :mod:`atexit`; safe to call at any time and more than once (a later
+    instantiation starts over)."""
+    with _POOL_LOCK:
+        idle = [i for v in _POOL.values() for i in v]
+        _POOL.clear()
+    for inst in idle:
+        _free_instance(inst)
+    if sys.platform.startswith("linux"):
+        _reset_pythonfmu_states()
+
+
+def _after_fork_in_child() -> None:
+    global _POOL_LOCK
+    _POOL_LOCK = threading.Lock()
+
+
+atexit.register(finalize_fmus)
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 class FmuUnit:
     """One FMU instance (FMI 2.0 Co-Simulation) driven through fmpy's ``FMU2Slave``.
 
     Log messages of the FMU (logging is always on, so Python tracebacks from pythonfmu
     slaves are kept) are collected per instance; a failed call raises
     :class:`FmuCallError` with the instance, the time and those messages.
+
+    The project's own (pythonfmu) FMUs are instantiated once per FMU, instance name and
+    process and then reused through ``fmi2Reset`` (see the note above ``_POOL``); a
+    pythonfmu instance whose call failed is never called again.
     """
 
     def __init__(self, name: str, path: Path | str, unzip_dir: str | None = None):
@@ -104,17 +276,53 @@ class FmuUnit:
         self.t = 0.0
         self._instantiated = False
         self._initialized = False
+        self._pythonfmu, self._reuse_key = self._pythonfmu_identity()
+        self._failed = False  # a pythonfmu call failed: never call this instance again
         out_vrs = [self.vars[n].valueReference for n in self.outputs]
         self._out_n = len(out_vrs)
         self._out_vr = (ctypes.c_uint * self._out_n)(*out_vrs)
         self._out_val = (ctypes.c_double * self._out_n)()
 
+    def _pythonfmu_identity(self) -> tuple[bool, tuple | None]:
+        """(a pythonfmu FMU?, the reuse key if it is one of the project's FMUs)."""
+        try:
+            entry = Path(self.unzip_dir, "resources", "slavemodule.txt").read_text().strip()
+        except (OSError, UnicodeDecodeError):
+            return False, None
+        if not _PROJECT_SLAVE_MODULE.fullmatch(entry):
+            return True, None
+        return True, (entry, self.md.guid, self.md.coSimulation.modelIdentifier, self.name)
+
     # -- FMI calls ----------------------------------------------------------------------
 
     def _fail(self, function: str, status: int):
+        if self._pythonfmu and self._instantiated:
+            self._failed = True
         raise FmuCallError(self.name, function, self.t, status, list(self.messages)[-20:])
 
+    def _bind(self) -> None:
+        self._instantiated = True
+        f = self.slave._functions
+        self._set_real = f["fmi2SetReal"]
+        self._get_real = f["fmi2GetReal"]
+        self._do_step = f["fmi2DoStep"]
+        self._c = self.slave.component
+
     def instantiate(self) -> None:
+        if self._reuse_key is not None:
+            reused = _pool_take(self._reuse_key)
+            if reused is not None:  # reset when it was freed: as good as a new instance
+                self.slave, self._callbacks, self._token = (
+                    reused.slave,
+                    reused.callbacks,
+                    reused.token,
+                )
+                _ROUTES[self._token] = self.messages
+                self._bind()
+                return
+        self._instantiate_new()
+
+    def _instantiate_new(self) -> None:
         from fmpy import calloc, free
         from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import (
@@ -153,12 +361,7 @@ class FmuUnit:
             raise FmuCallError(
                 self.name, "fmi2Instantiate", self.t, 3, list(self.messages) + [str(e)]
             ) from None
-        self._instantiated = True
-        f = self.slave._functions
-        self._set_real = f["fmi2SetReal"]
-        self._get_real = f["fmi2GetReal"]
-        self._do_step = f["fmi2DoStep"]
-        self._c = self.slave.component
+        self._bind()
 
     def _call(self, function: str, *args) -> None:
         from fmpy.fmi1 import FMICallException
@@ -238,36 +441,49 @@ class FmuUnit:
     def terminate(self) -> None:
         if self._initialized:
             self._initialized = False
+            if self._failed:
+                return
             try:
                 self.slave.terminate()
             except Exception:  # noqa: BLE001 - a fatal FMU may refuse; freeing still proceeds
-                pass
+                self._failed = self._pythonfmu
 
     def free(self) -> None:
-        """``fmi2FreeInstance``. Call :meth:`unload` only after every instance is freed:
-        instances of one FMU share its library, and unloading it under a live instance
-        crashes pythonfmu."""
-        if self._instantiated:
-            self._instantiated = False
-            try:
-                self.slave.freeInstance()
-            except Exception:  # noqa: BLE001 - a fatal FMU may refuse; unloading still proceeds
-                pass
+        """``fmi2FreeInstance``, or for the project's FMUs ``fmi2Reset`` and back to the
+        pool. A pythonfmu instance whose call failed is kept, never called again."""
+        if not self._instantiated:
+            return
+        self._instantiated = False
+        inst = _Instance(self.slave, self._callbacks, self._token)
+        if self._failed or self._reuse_key is not None:
+            if not self._failed:
+                try:
+                    self.slave.reset()
+                except Exception:  # noqa: BLE001 - fmpy raises FMICallException, or worse
+                    self._failed = True
+            _ROUTES.pop(self._token, None)
+            if self._failed:
+                _FAILED.append(inst)  # nothing more of it is called, its library stays
+            else:
+                _pool_put(self._reuse_key, inst)  # type: ignore[arg-type]
+            self.slave, self._token = None, 0
+            return
+        try:
+            self.slave.fmi2FreeInstance(self.slave.component)
+        except Exception:  # noqa: BLE001 - a fatal FMU may refuse; unloading still proceeds
+            pass
 
     def unload(self) -> None:
-        """Unload the shared library and remove this unit's own extraction folder.
-
-        A pythonfmu FMU's library is never unloaded: Python objects it created live on
-        in the shared interpreter, and collecting them after ``dlclose`` crashes the
-        process. Its extraction folder can still be removed (the library stays mapped).
+        """Close this unit's handle on the shared library and remove this unit's own
+        extraction folder. Every instance loaded the library once (``dlopen`` counts), so
+        instances of one FMU can be freed and unloaded in any order. A pooled or failed
+        pythonfmu instance keeps its library loaded.
         """
         if self.slave is not None:
-            pythonfmu = Path(self.unzip_dir, "resources", "slavemodule.txt").exists()
-            if not pythonfmu:
-                try:
-                    self.slave.freeLibrary()
-                except Exception:  # noqa: BLE001 - teardown goes on whatever the library says
-                    pass
+            try:
+                self.slave.freeLibrary()
+            except Exception:  # noqa: BLE001 - teardown goes on whatever the library says
+                pass
             self.slave = None
         _ROUTES.pop(self._token, None)
         if self._own_dir:

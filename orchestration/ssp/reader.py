@@ -13,6 +13,7 @@ from typing import Any
 from xml.etree import ElementTree as ET
 
 from ..errors import SystemFileError
+from ..inputs import check_archive
 from ..system import (
     DEFAULT_ALGORITHM,
     DEFAULT_START_TIME,
@@ -108,8 +109,7 @@ def read_ssp(
 
 def _unpack(path: Path, extract_to: Path | str | None) -> Path:
     """Unpack the archive ``path`` (into a temporary folder by default); return the folder."""
-    if not zipfile.is_zipfile(path):
-        raise SystemFileError(f"{path}: not an SSP archive (not a zip file)")
+    check_archive(path, None, "an SSP archive (not a zip file)")
     if extract_to is None:
         out = tempfile.mkdtemp(prefix="uavcosim_ssp_")
         _TEMP_DIRS.append(out)
@@ -136,13 +136,16 @@ def _read_root(
     instances, described, connectors = _read_components(system_el, units, r, sw, validate)
     conns = _read_connections(system_el, connectors, r, sw)
     uc = _uc_annotation(root, r)
-    exp = _experiment(root, uc, overrides)
+    try:
+        exp = _experiment(root, uc, overrides)
+    except ValueError as e:  # a time or step attribute that is no number
+        raise r.err("ssd:DefaultExperiment / uc:System@step", str(e)) from None
     outcome = OutcomeRules()
     meta: dict[str, Any] = {}
     name = root.get("name") or system_el.get("name") or Path(source).stem
     if uc is not None:
         name = uc.get("name", name)
-        outcome = _read_outcome(uc)
+        outcome = _read_outcome(uc, instances, r)
         _read_instance_flags(uc, instances, r)
         meta = _read_meta(uc, r)
     system = System(
@@ -459,16 +462,27 @@ def _uc_annotation(root: ET.Element, r: ReadContext) -> ET.Element | None:
     return None
 
 
-def _read_outcome(uc: ET.Element) -> OutcomeRules:
-    """The crash rules of ``uc:Outcome`` (the defaults without that element)."""
+def _read_outcome(uc: ET.Element, instances: dict[str, Instance], r: ReadContext) -> OutcomeRules:
+    """The crash rules of ``uc:Outcome`` (the defaults without that element); a named
+    instance must be a component of the system."""
     oc = uc.find(q("uc:Outcome"))
     if oc is None:
         return OutcomeRules()
     kw: dict[str, Any] = {}
     for f in fields(OutcomeRules):
         text = oc.get(f.name)
-        if text is not None:
-            kw[f.name] = text if f.name == "instance" else float(text)
+        if text is None:
+            continue
+        where = f"ssd:Annotations/uc:Outcome@{f.name}"
+        if f.name == "instance":
+            if text not in instances:
+                raise r.err(where, f"{text!r} is not a component; known: {sorted(instances)}")
+            kw[f.name] = text
+            continue
+        try:
+            kw[f.name] = float(text)
+        except ValueError:
+            raise r.err(where, f"expected a number, got {text!r}") from None
     return OutcomeRules(**kw)
 
 

@@ -7,6 +7,7 @@ from typing import Any
 from xml.etree import ElementTree as ET
 
 from ..errors import SystemFileError
+from ..inputs import read_bytes
 
 SSD_SCHEMA = "SystemStructureDescription.xsd"
 SSV_SCHEMA = "SystemStructureParameterValues.xsd"
@@ -18,10 +19,13 @@ def parse_xml(file: Path, label: str, schema: str | None) -> ET.Element:
     """The root element of ``file``, checked against ``schema`` (a file name) unless None.
 
     Raises :class:`~orchestration.errors.SystemFileError` naming ``label`` for XML that is
-    not well-formed or (at most five of) the schema violations.
+    not well-formed or (at most five of) the schema violations, and its
+    ``InputFileError`` for a file that is not a regular file or larger than
+    ``orchestration.inputs.MAX_INPUT_BYTES``.
     """
+    data = read_bytes(file, name=label)
     try:
-        tree = ET.parse(file)
+        root = ET.fromstring(data)
     except ET.ParseError as e:
         raise SystemFileError(f"{label}: not well-formed XML: {e}") from None
     if schema is not None:
@@ -31,7 +35,7 @@ def parse_xml(file: Path, label: str, schema: str | None) -> ET.Element:
                 f"{label}: does not conform to the SSP 1.0 schema "
                 f"{schema}: " + "; ".join(problems[:5])
             )
-    return tree.getroot()
+    return root
 
 
 def schema_problems(file: Path, schema: str) -> list[str]:

@@ -1,0 +1,59 @@
+"""The QANFTC's fault-accommodating reference governor (departure ``fault_trim``).
+
+Oracles: a healthy hover never latches; a strong single-rotor loss in hover latches it
+within seconds; and the single-rotor landing case that crashed without the governor (rotor
+1 losing 64 % at 23.05 s: a ground impact at about 50.6 s) survives with it. The paper's
+own flights are guarded bit for bit by ``test_paper_flights_bitwise.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orchestration.scenario import Scenario
+from orchestration.uav.tracks import PAPER
+
+
+def _fly(scenario: Scenario, params=None, step=0.01):
+    from orchestration.app.realistic import in_process_system
+    from orchestration.engine.master import simulate
+
+    return simulate(in_process_system("QANFTC", scenario, step, params, track=PAPER))
+
+
+HOVER = [[0.0, 0.0, 0.0, 2.0, 0.0]]
+
+
+@pytest.mark.integration
+def test_a_healthy_hover_never_latches_and_a_rotor_loss_does():
+    healthy = _fly(Scenario("hover-test", references=HOVER, stop_time=20.0))
+    d = healthy.data
+    assert d["controller.diag.fault_latched"].max() == 0.0
+    assert d["controller.diag.trim_lp"].max() < 0.1
+    loss = [{"time": 8.0, "target": "rotor1", "action": "loss", "value": 0.6}]
+    faulty = _fly(Scenario("hover-loss", references=HOVER, events=loss, stop_time=20.0))
+    f = faulty.data
+    latched = f["time"][f["controller.diag.fault_latched"] > 0.5]
+    assert len(latched) and 8.0 < latched.iloc[0] < 16.0  # measured 14.9 s at 10 ms
+    # a weaker loss stays below the threshold: its trim is the weak rotor's, g / (1 - g)
+    mild = [{"time": 8.0, "target": "rotor1", "action": "loss", "value": 0.25}]
+    m = _fly(Scenario("hover-mild", references=HOVER, events=mild, stop_time=30.0)).data
+    assert m["controller.diag.fault_latched"].max() == 0.0
+    assert m["controller.diag.trim_lp"].iloc[-1] == pytest.approx(0.25 / 0.75, rel=0.3)
+    # a constant set-point is passed through the latched prefilter unchanged
+    tail = f[f["time"] > latched.iloc[0]]
+    assert np.array_equal(tail["controller.diag.z_ref_f"], tail["reference.z_ref"])
+
+
+@pytest.mark.integration
+def test_the_governor_saves_the_single_rotor_landing():
+    loss = [{"time": 23.05, "target": "rotor1", "action": "loss", "value": 0.637}]
+    case = Scenario("rotor1-064", events=loss)
+    without = _fly(case, {"fault_trim": 0.0})
+    assert without.outcome.status == "crashed" and 50.0 < without.outcome.time < 51.5
+    with_it = _fly(case)
+    assert with_it.outcome.status == "completed"
+    latched = with_it.data["controller.diag.fault_latched"].to_numpy()
+    t = with_it.data["time"].to_numpy()
+    assert 23.05 < t[np.argmax(latched > 0.5)] < 50.0  # it latched before the landing step
