@@ -11,8 +11,8 @@ event table inside the FMU, the flight, the metrics and ``summary.json``; figure
 ``--plots``). A second, in-process pass splits the same work into its stages. It prints the
 wall and CPU times (user + system of that process: the steadier figure on a shared
 machine), the growth exponent ``d log(time) / d log(N)`` of the CPU time between
-consecutive sizes and over all of them (1: linear; 2: quadratic), and the flight without
-any event for reference.
+consecutive sizes, over all of them, and of the cost above the smallest size (1: linear;
+2: quadratic), and the flight without any event for reference.
 """
 
 from __future__ import annotations
@@ -155,11 +155,14 @@ def main() -> int:
         k = math.log(b["cli_cpu_s"] / a["cli_cpu_s"]) / math.log(b["events"] / a["events"])
         print(f"growth {a['events']} -> {b['events']}: exponent {k:.2f} (CPU time)")
     if len(rows) > 1:
-        over = [max(t - base_cpu, 1e-3) for t in cpu_times]
-        print(
-            f"growth exponent overall: {exponent(sizes, cpu_times):.2f}, "
-            f"{exponent(sizes, over):.2f} above the flight without events (CPU time)"
-        )
+        print(f"growth exponent overall: {exponent(sizes, cpu_times):.2f} (CPU time)")
+    if len(rows) > 2:  # the cost the events add: above the smallest size's run
+        over = [t - cpu_times[0] for t in cpu_times[1:]]
+        if min(over) > 0:
+            print(
+                f"growth exponent of the cost above {sizes[0]} events: "
+                f"{exponent(sizes[1:], over):.2f} (CPU time)"
+            )
     if args.out:
         result = {"no_events_s": base, "no_events_cpu_s": base_cpu, "runs": rows}
         Path(args.out).write_text(json.dumps(result, indent=2) + "\n")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -294,11 +295,15 @@ def test_an_fmu_that_cannot_start_is_an_error_row(fmu_dir, tmp_path):
     from orchestration.campaign.spec import load_spec
     from orchestration.campaign.worker import CaseTask, run_case
 
-    broken = tmp_path / "Broken.fmu"
+    broken = tmp_path / "Broken.fmu"  # PID with a binary that cannot load, and its own GUID
     with zipfile.ZipFile(fmu_dir / "PID.fmu") as zin, zipfile.ZipFile(broken, "w") as zout:
         for info in zin.infolist():
             data = zin.read(info.filename)
-            zout.writestr(info, b"not a library" if info.filename.endswith(".so") else data)
+            if info.filename.endswith(".so"):
+                data = b"not a library"
+            elif info.filename == "modelDescription.xml":
+                data = re.sub(rb'guid="[^"]*"', b'guid="{broken-pid}"', data)
+            zout.writestr(info, data)
     case = make_cases(load_spec(spec_file(tmp_path, ["pid"])))[0]
     task = CaseTask(
         "k", case.case_id, str(broken), "user", None, case.text, case.columns(), "paper",

@@ -134,6 +134,22 @@ def test_a_failed_pythonfmu_instance_is_never_called_again(mock_fmus, monkeypatc
     assert len(U._FAILED) == failed + 1
 
 
+def test_a_project_fmu_whose_call_failed_is_freed_exactly(fmu_dir):
+    from orchestration.errors import FmuCallError
+
+    before, failed, pooled = _live("Reference"), len(U._FAILED), U.pooled_instances()
+    u = U.FmuUnit("ref_failing", fmu_dir / "Reference.fmu")
+    u.instantiate()
+    u.initialize(0.0, 1.0)
+    with pytest.raises(FmuCallError):
+        u._call("getReal", [0])  # vr 0 is a String: the slave raises inside the binary
+    u.terminate()
+    u.free()
+    u.unload()
+    assert _live("Reference") == before  # freed: neither leaked nor released twice
+    assert len(U._FAILED) == failed and U.pooled_instances() == pooled  # and not reused
+
+
 def test_a_failed_call_then_free_in_a_foreign_host_is_exact(fmu_dir):
     """fmpy alone (as any host): a Python exception in the slave, then fmi2FreeInstance.
     Without the repair the slave would be released twice."""

@@ -26,8 +26,8 @@ ROTOR_CLASSES = {  # rotor layout of eq. (3): 1 and 3 on the roll axis, 2 and 4 
 }
 
 # -- the engine ----------------------------------------------------------------------------
-# pythonfmu 0.7 leaks about 0.33 MB per flight in a process: a worker process is replaced
-# by a fresh one after this many cases, which bounds its growth to about 35 MB
+# a worker process grows with every flight (pythonfmu 0.7 leaks; benchmarks/bench_campaign.py
+# measured 0.16 to 0.4 MB per case): it is replaced by a fresh one after this many cases
 DEFAULT_RECYCLE_AFTER = 100
 WORKER_SATURATION = 1.0  # tasks a LocalCluster worker holds per thread (none waits behind)
 IN_FLIGHT_PER_THREAD = 4  # tasks submitted ahead of the workers, per worker thread

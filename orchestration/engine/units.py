@@ -86,9 +86,10 @@ def _logger_callback(logger_type):
 # freed unit hands its reset instance to _POOL, the next unit of that FMU and name takes it.
 #
 # After a failed call, pythonfmu has already released its references to the slave
-# (handle_py_exception) and fmi2FreeInstance would release them again: such an instance is
-# never called again (no terminate, no free, its library stays loaded); _FAILED keeps what
-# its C++ side points to (the callbacks) alive.
+# (handle_py_exception) and fmi2FreeInstance releases them again. The project's slaves
+# give them back first, so their instances are freed (not reset, not reused); any other
+# pythonfmu instance is never called again (no terminate, no free, its library stays
+# loaded), and _FAILED keeps what its C++ side points to (the callbacks) alive.
 #
 # At exit, the C++ exit handlers destroy the library's static std::shared_ptr<PyState>
 # first and only then run its destructor function, which assigns to that destroyed
@@ -449,23 +450,27 @@ class FmuUnit:
                 self._failed = self._pythonfmu
 
     def free(self) -> None:
-        """``fmi2FreeInstance``, or for the project's FMUs ``fmi2Reset`` and back to the
-        pool. A pythonfmu instance whose call failed is kept, never called again."""
+        """``fmi2FreeInstance``; for the project's FMUs ``fmi2Reset`` and back to the pool.
+
+        After a failed call, the project's slaves have given pythonfmu back the references
+        it released (``components/common/fmi_slave.py``), so they are freed; any other
+        pythonfmu instance is kept and never called again."""
         if not self._instantiated:
             return
         self._instantiated = False
-        inst = _Instance(self.slave, self._callbacks, self._token)
-        if self._failed or self._reuse_key is not None:
-            if not self._failed:
-                try:
-                    self.slave.reset()
-                except Exception:  # noqa: BLE001 - fmpy raises FMICallException, or worse
-                    self._failed = True
+        if self._failed and self._reuse_key is None:
+            _FAILED.append(_Instance(self.slave, self._callbacks, self._token))
             _ROUTES.pop(self._token, None)
-            if self._failed:
-                _FAILED.append(inst)  # nothing more of it is called, its library stays
+            self.slave, self._token = None, 0  # its library stays loaded
+            return
+        if self._reuse_key is not None and not self._failed:
+            try:
+                self.slave.reset()
+            except Exception:  # noqa: BLE001 - fmpy raises FMICallException, or worse
+                _FAILED.append(_Instance(self.slave, self._callbacks, self._token))
             else:
-                _pool_put(self._reuse_key, inst)  # type: ignore[arg-type]
+                _pool_put(self._reuse_key, _Instance(self.slave, self._callbacks, self._token))
+            _ROUTES.pop(self._token, None)
             self.slave, self._token = None, 0
             return
         try:
