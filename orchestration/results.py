@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as _dt
 import platform
 import sys
+from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,16 +25,22 @@ PACKAGES = ("uavcosim", "fmpy", "pythonfmu", "numpy", "pandas", "matplotlib")
 RESULTS_ROOT = Path("results")  # parent of the run folders made when no --out is given
 
 
-def new_run_dir(root: Path | str, label: str) -> Path:
-    """Create and return a new folder ``root/<timestamp>-<label>`` (``-2``, ... if taken)."""
+def new_run_path(root: Path | str, label: str, taken: Callable[[Path], bool] = Path.exists) -> Path:
+    """A free path ``root/<timestamp>-<label>`` (``-2``, ... while ``taken``), not created."""
     root = Path(root)
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in label)
     base = root / f"{stamp}-{safe}"
     path, i = base, 1
-    while path.exists():
+    while taken(path):
         i += 1
         path = Path(f"{base}-{i}")
+    return path
+
+
+def new_run_dir(root: Path | str, label: str) -> Path:
+    """Create and return a new folder ``root/<timestamp>-<label>`` (``-2``, ... if taken)."""
+    path = new_run_path(root, label)
     path.mkdir(parents=True)
     return path
 

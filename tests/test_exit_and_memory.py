@@ -150,6 +150,23 @@ def test_a_project_fmu_whose_call_failed_is_freed_exactly(fmu_dir):
     assert len(U._FAILED) == failed and U.pooled_instances() == pooled  # and not reused
 
 
+def test_a_percent_sign_in_a_pythonfmu_message_is_text(fmu_dir):
+    """pythonfmu passes its messages as printf formats; through fmpy's formatting proxy
+    this schedule's error message crashed the process (SIGSEGV)."""
+    from orchestration.errors import FmuCallError
+
+    u = U.FmuUnit("ref_percent", fmu_dir / "Reference.fmu")
+    u.instantiate()
+    try:
+        u.set_parameters({"schedule": '[["%s%s%s%s%n"]]'})
+        with pytest.raises(FmuCallError, match="%s%s%s%s%n"):
+            u.initialize(0.0, 1.0)
+    finally:
+        u.terminate()
+        u.free()
+        u.unload()
+
+
 def test_a_failed_call_then_free_in_a_foreign_host_is_exact(fmu_dir):
     """fmpy alone (as any host): a Python exception in the slave, then fmi2FreeInstance.
     Without the repair the slave would be released twice."""

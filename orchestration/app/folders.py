@@ -12,7 +12,6 @@ once the new result is complete. A run that fails before its first step removes 
 
 from __future__ import annotations
 
-import datetime as _dt
 import fcntl
 import os
 import shutil
@@ -38,16 +37,11 @@ def partial_of(out: Path) -> Path:
 
 
 def new_run_path(root: Path | str, label: str) -> Path:
-    """A free path ``root/<timestamp>-<label>`` (``-2``, ... if taken), not created."""
-    root = Path(root)
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in label)
-    base = root / f"{stamp}-{safe}"
-    path, i = base, 1
-    while path.exists() or partial_of(path).exists():
-        i += 1
-        path = Path(f"{base}-{i}")
-    return path
+    """A free path ``root/<timestamp>-<label>`` (``-2``, ... if it or its ``.partial``
+    is taken), not created."""
+    from ..results import new_run_path as free_path
+
+    return free_path(root, label, lambda p: p.exists() or partial_of(p).exists())
 
 
 def _is_nonempty_dir(p: Path) -> bool:

@@ -347,12 +347,16 @@ class FmuUnit:
         self._token = next(_TOKENS)
         _ROUTES[self._token] = self.messages
         cb.componentEnvironment = ctypes.c_void_p(self._token)
-        try:
-            from fmpy.logging import addLoggerProxy
+        if not self._pythonfmu:
+            # fmpy's proxy formats printf-style messages (vsnprintf). pythonfmu passes plain
+            # text as the format: a "%s" in a slave's message (an exception echoing a
+            # parameter value) would read stray arguments and crash the process.
+            try:
+                from fmpy.logging import addLoggerProxy
 
-            addLoggerProxy(ctypes.byref(cb))
-        except ImportError:  # pragma: no cover - fmpy without the proxy: messages unformatted
-            pass
+                addLoggerProxy(ctypes.byref(cb))
+            except ImportError:  # pragma: no cover - fmpy without the proxy: unformatted
+                pass
         self._callbacks = cb  # keep alive while the instance lives
         try:
             self.slave.instantiate(callbacks=cb, loggingOn=True)
