@@ -289,12 +289,15 @@ def test_resume_after_the_master_is_killed_runs_only_the_missing_cases(fmu_dir, 
     assert err.count("\n") == 1 and "differs" in err and " n" in err
 
 
-def test_an_fmu_that_cannot_start_is_an_error_row(fmu_dir, tmp_path):
+def test_an_fmu_that_cannot_start_is_an_error_row(fmu_dir, tmp_path, monkeypatch):
     from orchestration.campaign.cases import make_cases
     from orchestration.campaign.rows import complete
     from orchestration.campaign.spec import load_spec
     from orchestration.campaign.worker import CaseTask, run_case
 
+    # fmpy may leave the process in the unpacked folder when a binary fails to load; the
+    # monkeypatch restores this worker's working directory for the tests after this one
+    monkeypatch.chdir(Path.cwd())
     broken = tmp_path / "Broken.fmu"  # PID with a binary that cannot load, and its own GUID
     with zipfile.ZipFile(fmu_dir / "PID.fmu") as zin, zipfile.ZipFile(broken, "w") as zout:
         for info in zin.infolist():
