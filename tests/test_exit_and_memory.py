@@ -134,20 +134,58 @@ def test_a_failed_pythonfmu_instance_is_never_called_again(mock_fmus, monkeypatc
     assert len(U._FAILED) == failed + 1
 
 
-def test_a_project_fmu_whose_call_failed_is_freed_exactly(fmu_dir):
+def test_a_host_that_frees_a_failed_project_fmu_frees_it_exactly(fmu_dir, tmp_path):
+    """Another FMI host (plain fmpy here) frees an instance after a failed call: the
+    slave's repair makes that release exact, neither a leak nor a double release."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    path = fmu_dir / "Reference.fmu"
+    md = read_model_description(str(path))
+    unzip = extract(str(path), unzipdir=str(tmp_path / "ref"))
+    before = _live("Reference")
+    fmu = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=unzip,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="host_failing",
+    )
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    with pytest.raises(FMICallException):
+        fmu.getReal([0])  # vr 0 is a String: the slave raises inside the binary
+    assert _live("Reference") == before + 1
+    fmu.freeInstance()
+    assert _live("Reference") == before  # freed: neither leaked nor released twice
+    gc.collect()
+
+
+def test_the_master_keeps_a_failed_project_fmu_and_never_reuses_it(fmu_dir):
+    """The master does not free a failed pythonfmu instance, the project's included: a
+    slave can raise outside the repaired methods, and a second release would crash."""
     from orchestration.errors import FmuCallError
 
-    before, failed, pooled = _live("Reference"), len(U._FAILED), U.pooled_instances()
+    failed, pooled = len(U._FAILED), U.pooled_instances()
     u = U.FmuUnit("ref_failing", fmu_dir / "Reference.fmu")
     u.instantiate()
     u.initialize(0.0, 1.0)
     with pytest.raises(FmuCallError):
-        u._call("getReal", [0])  # vr 0 is a String: the slave raises inside the binary
+        u._call("getReal", [0])
     u.terminate()
     u.free()
     u.unload()
-    assert _live("Reference") == before  # freed: neither leaked nor released twice
-    assert len(U._FAILED) == failed and U.pooled_instances() == pooled  # and not reused
+    assert len(U._FAILED) == failed + 1 and U.pooled_instances() == pooled
+    gc.collect()  # nothing released twice
+    v = U.FmuUnit("ref_failing", fmu_dir / "Reference.fmu")
+    v.instantiate()  # a new instance, not the failed one
+    assert v.slave is not U._FAILED[-1].slave
+    v.initialize(0.0, 1.0)
+    v.terminate()
+    v.free()
+    v.unload()
 
 
 def test_a_percent_sign_in_a_pythonfmu_message_is_text(fmu_dir):

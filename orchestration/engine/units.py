@@ -87,9 +87,10 @@ def _logger_callback(logger_type):
 #
 # After a failed call, pythonfmu has already released its references to the slave
 # (handle_py_exception) and fmi2FreeInstance releases them again. The project's slaves
-# give them back first, so their instances are freed (not reset, not reused); any other
-# pythonfmu instance is never called again (no terminate, no free, its library stays
-# loaded), and _FAILED keeps what its C++ side points to (the callbacks) alive.
+# give them back first for hosts that free them, but a slave can raise outside those
+# methods (a patched do_step): so no failed pythonfmu instance is called again (no
+# terminate, no reset, no free, its library stays loaded), and _FAILED keeps what its C++
+# side points to (the callbacks) alive. That costs one slave object per failed run.
 #
 # At exit, the C++ exit handlers destroy the library's static std::shared_ptr<PyState>
 # first and only then run its destructor function, which assigns to that destroyed
@@ -456,18 +457,19 @@ class FmuUnit:
     def free(self) -> None:
         """``fmi2FreeInstance``; for the project's FMUs ``fmi2Reset`` and back to the pool.
 
-        After a failed call, the project's slaves have given pythonfmu back the references
-        it released (``components/common/fmi_slave.py``), so they are freed; any other
-        pythonfmu instance is kept and never called again."""
+        A pythonfmu instance whose call failed is kept and never called again, the
+        project's own included: its slave may have raised outside the methods that give
+        pythonfmu back the references it releases (``components/common/fmi_slave.py``, for
+        hosts that free it), and a second release would crash the interpreter."""
         if not self._instantiated:
             return
         self._instantiated = False
-        if self._failed and self._reuse_key is None:
+        if self._failed:
             _FAILED.append(_Instance(self.slave, self._callbacks, self._token))
             _ROUTES.pop(self._token, None)
             self.slave, self._token = None, 0  # its library stays loaded
             return
-        if self._reuse_key is not None and not self._failed:
+        if self._reuse_key is not None:
             try:
                 self.slave.reset()
             except Exception:  # noqa: BLE001 - fmpy raises FMICallException, or worse
