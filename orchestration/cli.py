@@ -161,11 +161,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
 
     def start(system: System, out_dir: Path) -> Progress | None:
-        # before the first FMU call: parameters against the FMUs, memory (exit 2); the
-        # results folder is still the run's .partial one, removed on this refusal
-        from .preflight import check_system
-
-        check_system(system, args.record_every)
         if args.quiet:
             return None
         _note(
@@ -377,6 +372,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from .campaign.spec import load_spec
 
     overrides = {"n": args.n, "seed": args.seed, "step": args.step, "stop_time": args.stop_time}
+    overrides["step_timeout"] = args.step_timeout
     if args.controllers:
         overrides["controllers"] = [c.strip() for c in args.controllers.split(",") if c.strip()]
     done = run_campaign(
@@ -582,6 +578,11 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--step", type=_positive_float, help="communication step [s] [the spec's]")
     ca.add_argument("--stop-time", type=_positive_float, help="stop time [s] [the spec's]")
     ca.add_argument("--controllers", help="comma-separated names or FMU paths [the spec's]")
+    ca.add_argument(
+        "--step-timeout",
+        type=_positive_float,
+        help="[s] wall time one step may take on a worker [the spec's]",
+    )
     ca.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
     ca.add_argument(
         "--recycle-after",

@@ -140,9 +140,27 @@ def _line(ax, df: pd.DataFrame, col: str, max_points: int, **kw) -> bool:
     return True
 
 
+EVENT_TAGS_MAX = 40
+"""Events tagged and listed one by one in a figure; above, one line collection per axis."""
+
+
 def _draw_events(axes: Sequence[Any], events: list[tuple[float, str]]) -> None:
     """Dashed vertical lines on every axis, tagged ``E1``, ``E2``, ... above the top one;
-    the key (tag, time, label) sits under the figure, off the traces."""
+    the key (tag, time, label) sits under the figure, off the traces. Beyond
+    ``EVENT_TAGS_MAX`` events, thin untagged lines (one artist per axis) and a one-line key."""
+    if len(events) > EVENT_TAGS_MAX:
+        times = np.array([te for te, _ in events], dtype=float)
+        for ax in axes:
+            tr = blended_transform_factory(ax.transData, ax.transAxes)
+            ax.vlines(times, 0.0, 1.0, transform=tr, color="0.6", lw=0.3, zorder=0)
+        if axes:
+            axes[0].get_figure().supxlabel(
+                f"{len(events)} events from {times.min():g} s to {times.max():g} s "
+                "(too many to tag; the event table is in summary.json)",
+                fontsize=7,
+                color="0.25",
+            )
+        return
     for ax in axes:
         for te, _ in events:
             ax.axvline(te, color="0.45", ls="--", lw=0.8, zorder=0)

@@ -52,33 +52,39 @@ def spec_file(tmp_path: Path, controllers: list[str], n: int = 6) -> Path:
     return p
 
 
-@pytest.fixture(scope="module")
-def failing_fmu(fmu_dir, tmp_path_factory) -> Path:
-    """The project's PID FMU whose slave raises in ``do_step`` from ``FAIL_AT`` on (its
-    package renamed, so that it never shares modules with the real PID in one process)."""
-    dst = tmp_path_factory.mktemp("failing") / "FailingPID.fmu"
+def patched_pid(fmu_dir: Path, dst: Path, tag: str, body: str) -> Path:
+    """The project's PID FMU with ``do_step`` replaced by ``body`` (a function
+    ``_patched_step(self, t, h)`` that may call ``_step``), its package renamed with ``tag``
+    so that it never shares modules with the real PID in one process."""
     with zipfile.ZipFile(fmu_dir / "PID.fmu") as zin, zipfile.ZipFile(dst, "w") as zout:
         entry = zin.read("resources/slavemodule.txt").decode().strip()
         pkg = entry.removesuffix("_slave")
-        new = pkg.replace("uavcosim_pid_", "uavcosim_failingpid_")
+        new = pkg.replace("uavcosim_pid_", f"uavcosim_{tag}_")
         for info in zin.infolist():
             data = zin.read(info.filename)
             if info.filename == "resources/slavemodule.txt":
                 data = f"{new}_slave".encode()
             elif info.filename == f"resources/{entry}.py":
                 data = (
-                    data.decode().replace(pkg, new).encode()
-                    + (
-                        "\n_step = PID.do_step\n\n"
-                        "def _failing_step(self, t, h):\n"
-                        f"    if t >= {FAIL_AT}:\n"
-                        "        raise RuntimeError(f'injected failure at t = {t}')\n"
-                        "    return _step(self, t, h)\n\n"
-                        "PID.do_step = _failing_step\n"
-                    ).encode()
-                )
+                    data.decode().replace(pkg, new)
+                    + f"\n_step = PID.do_step\n\n{body}\nPID.do_step = _patched_step\n"
+                ).encode()
             zout.writestr(info.filename.replace(pkg, new), data)
     return dst
+
+
+@pytest.fixture(scope="module")
+def failing_fmu(fmu_dir, tmp_path_factory) -> Path:
+    """The PID FMU whose slave raises in ``do_step`` from ``FAIL_AT`` on."""
+    body = (
+        "def _patched_step(self, t, h):\n"
+        f"    if t >= {FAIL_AT}:\n"
+        "        raise RuntimeError(f'injected failure at t = {t}')\n"
+        "    return _step(self, t, h)\n"
+    )
+    return patched_pid(
+        fmu_dir, tmp_path_factory.mktemp("failing") / "FailingPID.fmu", "failingpid", body
+    )
 
 
 def alone(out: Path, case_id: str, controller: str, fmu_dir: Path, tmp: Path):
@@ -177,6 +183,42 @@ def test_a_local_cluster_campaign_equals_each_case_run_alone(
     assert done.spec_info["rerun"]["c0003"].startswith(
         f"uavcosim run --scenario {out / 'cases' / 'c0003.toml'} --controller {{controller}}"
     )
+
+
+def test_a_case_whose_fmu_hangs_becomes_an_error_row_in_a_worker_thread(fmu_dir, tmp_path):
+    """The step timeout reaches a case on a worker's task thread (not the main thread):
+    the flight ends with an ``error`` outcome naming the call, and the thread lives on."""
+    import threading
+
+    from orchestration.campaign.spec import load_spec
+    from orchestration.campaign.worker import CaseTask, run_case
+
+    body = (
+        "def _patched_step(self, t, h):\n"
+        "    import time\n"
+        "    while t >= 0.5:\n"
+        "        time.sleep(0.01)\n"
+        "    return _step(self, t, h)\n"
+    )
+    fmu = patched_pid(fmu_dir, tmp_path / "HangingPID.fmu", "hangingpid", body)
+    spec = load_spec(spec_file(tmp_path, ["pid"], n=1))
+    from orchestration.campaign.cases import make_cases
+
+    case = make_cases(spec)[0]
+    task = CaseTask(
+        key="k", case_id=case.case_id, controller=str(fmu), fmu="c", model=None,
+        scenario=case.text, columns={}, track="paper", algorithm="gauss-seidel",
+        step=0.01, stop_time=4.0, step_timeout=1.0,
+    )  # fmt: skip
+    box: dict = {}
+    th = threading.Thread(target=lambda: box.update(r=run_case(task, fmu_dir, fmu, tmp_path)))
+    th.start()
+    th.join(timeout=120)
+    assert not th.is_alive()
+    row, _ = box["r"]
+    assert row["outcome"] == "error"
+    assert "step timeout (1 s) exceeded" in row["error"] and "fmi2DoStep" in row["error"]
+    assert row["steps"] == 50  # the rows up to t = 0.5 s were flown
 
 
 def _free_port() -> int:

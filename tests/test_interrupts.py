@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -110,6 +111,30 @@ def test_the_watchdog_ends_a_blocked_step_and_keeps_the_rows(mock_fmus, tmp_path
     assert list(r.data["time"]) == pytest.approx([0.0, 0.1, 0.2, 0.3])
     assert len(csv.read_text().splitlines()) == 1 + 4
     assert signal.getsignal(signal.SIGALRM) is signal.SIG_DFL  # handler restored
+
+
+def test_the_watchdog_ends_a_blocked_step_in_a_worker_thread(mock_fmus):
+    """Off the main thread (a Dask worker's task thread) the alarm is an asynchronous
+    exception in the master's thread: same outcome, same rows, no process exit."""
+    box: dict = {}
+
+    def fly() -> None:
+        box["r"] = simulate(_chain(mock_fmus, hang_at=0.3), step_timeout=1.0)
+
+    th = threading.Thread(target=fly)
+    th.start()
+    th.join(timeout=60)
+    assert not th.is_alive()
+    r = box["r"]
+    assert r.outcome.status == "error"
+    assert "step timeout (1 s) exceeded" in r.outcome.reason and "fmi2DoStep" in r.outcome.reason
+    assert r.outcome.time == pytest.approx(0.3)
+    assert list(r.data["time"]) == pytest.approx([0.0, 0.1, 0.2, 0.3])
+    # the thread goes on healthy: a later run in it completes
+    th = threading.Thread(target=lambda: box.update(r2=simulate(_chain(mock_fmus), step_timeout=5)))
+    th.start()
+    th.join(timeout=60)
+    assert box["r2"].outcome.status == "completed"
 
 
 def test_no_watchdog_alarm_on_a_healthy_run(mock_fmus):

@@ -550,3 +550,53 @@ def test_fuzzed_bytes_and_cut_files_are_refused_cleanly(fuzz_dir, text, cut, as_
         loaded = load_or_refuse(load_scenario, candidate, path)
         if loaded is not None:
             through_the_run_path(loaded, fuzz_dir)
+
+
+def test_parameters_are_checked_before_any_results_folder(
+    fmu_dir: Path, tmp_path: Path, monkeypatch
+):
+    """A bad ``--param`` is refused before the results folder (even ``.partial``) exists."""
+    import orchestration.app.run as R
+    from orchestration.errors import UavCosimError
+
+    def touched(*args, **kwargs):
+        raise AssertionError("the results folder was touched before the parameters were checked")
+
+    monkeypatch.setattr(R, "check_out", touched)
+    monkeypatch.setattr(R, "ResultsFolder", touched)
+    req = R.RunRequest(
+        fmu_dir=fmu_dir,
+        controller="qanftc",
+        scenario="paper",
+        stop_time=1.0,
+        step=0.01,
+        params=[("controller", "nosuch", 1.0)],
+        out=tmp_path / "out",
+        plots=False,
+    )
+    with pytest.raises(UavCosimError, match="nosuch"):
+        R.run(req)
+    assert not list(tmp_path.iterdir())
+
+
+def test_an_fmu_that_fails_to_unpack_leaves_no_temp_folder(tmp_path: Path, monkeypatch):
+    """fmpy's ``extract`` leaves its folder behind when a member is corrupt; ours not."""
+    import tempfile
+    import zipfile
+
+    from orchestration.engine.units import extract_fmu
+
+    fmu = tmp_path / "Corrupt.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("modelDescription.xml", "<fmiModelDescription/>" * 50)
+        z.writestr("resources/data.bin", b"\0" * 4096)
+    raw = bytearray(fmu.read_bytes())
+    at = raw.index(b"resources/data.bin", 40) + len("resources/data.bin")  # local header
+    raw[at + 5 : at + 25] = b"\xff" * 20  # damage the deflated stream of the second member
+    fmu.write_bytes(bytes(raw))
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    with pytest.raises(Exception):  # noqa: B017, PT011 - zlib.error or BadZipFile
+        extract_fmu(fmu)
+    assert not list(scratch.iterdir())

@@ -15,6 +15,7 @@ from typing import Any
 from ..engine.master import RunResult, simulate
 from ..engine.watchdog import DEFAULT_STEP_TIMEOUT, SignalStop
 from ..errors import UavCosimError
+from ..preflight import check_system
 from ..provenance import utc_now
 from ..registry import DEFAULT_CONTROLLER
 from ..results import RESULTS_ROOT, write_summary
@@ -220,6 +221,8 @@ def run(
         crash is an outcome in the summary, not an error.
     """
     system, label = build_system(req, note)
+    # parameters against the FMUs, runnable binaries, memory: exit 2 before any folder
+    check_system(system, req.record_every)
     out = req.out if req.out is not None else new_run_path(RESULTS_ROOT, label)
     check_out(out, req.overwrite)
     with ResultsFolder(out, req.overwrite) as folder, SignalStop() as stop:

@@ -213,6 +213,7 @@ def _tasks(
                     step=spec.step,
                     stop_time=spec.stop_time,
                     timeseries_every=every,
+                    step_timeout=spec.step_timeout,
                 )
             )
     return tasks

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..engine.watchdog import DEFAULT_STEP_TIMEOUT
 from ..registry import CONTROLLERS
 from ..scenario import BUILTIN_SCENARIOS, Scenario, get_scenario
 from ..system import ALGORITHMS, DEFAULT_ALGORITHM, DEFAULT_STEP, DEFAULT_STOP_TIME
@@ -92,6 +93,7 @@ TOP_KEYS = (
     "n",
     "seed",
     "timeseries_interval",
+    "step_timeout",
     "dimensions",
 )
 
@@ -157,6 +159,7 @@ class CampaignSpec:
     n: int = DEFAULT_N
     seed: int = DEFAULT_SEED
     timeseries_interval: float = DEFAULT_TIMESERIES_INTERVAL  # [s]
+    step_timeout: float = DEFAULT_STEP_TIMEOUT  # [s] wall time a step may take on a worker
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as plain data (the base scenario's content included)."""
@@ -178,13 +181,15 @@ class CampaignSpec:
             "n": self.n,
             "seed": self.seed,
             "timeseries_interval": self.timeseries_interval,
+            "step_timeout": self.step_timeout,
             "dimensions": {k: d.to_dict() for k, d in self.dimensions.items()},
         }
 
     def cases_key(self) -> dict[str, Any]:
-        """What defines the cases: everything but the controllers, the text and the file."""
+        """What defines the cases: everything but the controllers, the text, the file and
+        the step timeout."""
         d = self.to_dict()
-        for k in ("controllers", "description", "source"):
+        for k in ("controllers", "description", "source", "step_timeout"):
             d.pop(k)
         return d
 
@@ -273,6 +278,7 @@ def parse_spec(
         n=_case_count(P, data, sampler, dims),
         seed=P.count(data, "seed", DEFAULT_SEED),
         timeseries_interval=interval,
+        step_timeout=P.positive(data, "step_timeout", DEFAULT_STEP_TIMEOUT),
     )
 
 

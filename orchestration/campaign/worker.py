@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from ..engine.watchdog import DEFAULT_STEP_TIMEOUT
 from ..errors import UavCosimError
 from .defaults import RELEASE_WAIT
 from .errors import CampaignError
@@ -65,6 +66,9 @@ class CaseTask:
         Communication step and stop time [s].
     timeseries_every : int
         Keep every n-th row of the time series (0: keep none).
+    step_timeout : float
+        Wall time [s] a step may take: the flight then ends with an ``error`` outcome; a
+        call stuck in native code ends the worker process (the Nanny restarts it).
     """
 
     key: str
@@ -79,6 +83,7 @@ class CaseTask:
     step: float
     stop_time: float
     timeseries_every: int = 0
+    step_timeout: float = DEFAULT_STEP_TIMEOUT
 
 
 def _quiet(log_dir: str) -> None:
@@ -288,7 +293,7 @@ def run_case(
         controller_variables=controller_variables(controller_fmu, task.model),
     )
     try:
-        result = simulate(system)
+        result = simulate(system, step_timeout=task.step_timeout, step_timeout_exit=True)
     except UavCosimError as e:  # the FMUs failed before the first step
         return {"outcome": "error", "error": str(e)}, None
     except Exception as e:  # noqa: BLE001 - fmpy raises plain exceptions for a bad binary

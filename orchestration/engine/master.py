@@ -52,6 +52,7 @@ def simulate(
     record_every: int = 1,
     observers: Sequence[Observer] = (),
     step_timeout: float | None = None,
+    step_timeout_exit: bool | None = None,
 ) -> RunResult:
     """Run ``system``; stream the outputs to ``csv_path``; return a :class:`RunResult`.
 
@@ -69,7 +70,10 @@ def simulate(
         Extra observers, called after the recorder, the finiteness guard and the monitor.
     step_timeout : float, optional
         Wall time [s] a tick may take before the run ends with an ``error`` outcome
-        (:class:`.watchdog.Watchdog`; main thread only). None: no watchdog.
+        (:class:`.watchdog.Watchdog`, in any thread). None: no watchdog.
+    step_timeout_exit : bool, optional
+        End the process when a call stays blocked in native code past the timeout and its
+        grace; None: only when the master runs in the main thread.
 
     A crash verdict or an FMU failure ends the run early with the outcome recorded and
     every row computed so far kept (in the CSV and in ``RunResult.data``). Errors in the
@@ -84,7 +88,7 @@ def simulate(
         watchers.append(Progress(progress))
     watchers.extend(observers)
     if step_timeout is not None:
-        watchers.append(Watchdog(step_timeout, flush=recorder.flush))
+        watchers.append(Watchdog(step_timeout, flush=recorder.flush, hard_exit=step_timeout_exit))
     units = make_units(system)
     started: list[Unit] = []
     try:

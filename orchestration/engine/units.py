@@ -14,6 +14,7 @@ import os
 import re
 import shutil
 import sys
+import tempfile
 import threading
 from collections import OrderedDict, deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -254,7 +255,7 @@ class FmuUnit:
     """
 
     def __init__(self, name: str, path: Path | str, unzip_dir: str | None = None):
-        from fmpy import extract, read_model_description
+        from fmpy import read_model_description
 
         self.name = name
         self.path = Path(path)
@@ -267,7 +268,7 @@ class FmuUnit:
         if self.md.coSimulation is None:
             raise UavCosimError(f"instance {name!r}: {self.path} is not a Co-Simulation FMU")
         self._own_dir = unzip_dir is None
-        self.unzip_dir = unzip_dir or extract(str(self.path))
+        self.unzip_dir = unzip_dir or extract_fmu(self.path)
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
         self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
@@ -635,10 +636,21 @@ class Units(Mapping[str, Unit]):
         self._extracted.clear()
 
 
-def make_units(system: System) -> Units:
-    """One unit per instance of ``system``; each FMU file is unpacked once."""
+def extract_fmu(path: Path | str) -> str:
+    """Unpack an FMU into a new temporary folder (fmpy's ``extract``); the folder is
+    removed if unpacking fails part-way (fmpy's own would be left behind)."""
     from fmpy import extract
 
+    folder = tempfile.mkdtemp()
+    try:
+        return str(extract(str(path), unzipdir=folder))
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+
+
+def make_units(system: System) -> Units:
+    """One unit per instance of ``system``; each FMU file is unpacked once."""
     units: dict[str, Unit] = {}
     extracted: dict[Path, str] = {}
     made = Units(units, extracted)
@@ -655,7 +667,7 @@ def make_units(system: System) -> Units:
             key = path.resolve()
             if key not in extracted:
                 try:
-                    extracted[key] = extract(str(path))
+                    extracted[key] = extract_fmu(path)
                 except Exception as e:  # noqa: BLE001 - fmpy raises many types for a bad zip
                     raise UavCosimError(
                         f"{system.source}: instances.{name}.fmu: cannot unpack {path}: {e}"

@@ -1,17 +1,21 @@
 """A watchdog for unit calls that never return, and a stop on SIGINT/SIGTERM.
 
-Both are observers (:mod:`.observers`) and need the main thread (Python runs signal
-handlers there only); elsewhere, for example in a worker thread, they do nothing.
+Both are observers (:mod:`.observers`). The stop needs the main thread (Python runs signal
+handlers there only); elsewhere it does nothing. The watchdog works in any thread.
 
 **Watchdog.** A thread notes the wall time of every tick. When no tick has come for
-``timeout`` seconds it sends ``SIGALRM`` to the main thread, whose handler raises
-:class:`StepTimeout`. A pythonfmu FMU runs its slave in this process's interpreter, so the
-exception surfaces inside the blocked call: the FMU returns ``fmi2Fatal`` and the master
-records an ``error`` outcome naming the instance, the call and the time, with every row
-computed so far. Limit: a call blocked in native code that never returns to the
-interpreter cannot be interrupted; after a further ``grace`` seconds the thread flushes
-the recorded rows, prints one line, removes the run's temporary folders and ends the
-process with status 1 (``os._exit``: no summary is written).
+``timeout`` seconds it raises :class:`StepTimeout` in the thread that runs the master: in
+the main thread by sending it ``SIGALRM`` (whose handler raises), in any other thread (a
+Dask worker's, for instance) as an asynchronous exception (``PyThreadState_SetAsyncExc``).
+A pythonfmu FMU runs its slave in this process's interpreter, so the exception surfaces
+inside the blocked call: the FMU returns ``fmi2Fatal`` and the master records an ``error``
+outcome naming the instance, the call and the time, with every row computed so far.
+Limits: an asynchronous exception waits for the thread's next Python instruction, so it
+does not cut a ``time.sleep`` short as the signal does; a call blocked in native code that
+never returns to the interpreter cannot be interrupted at all. After a further ``grace``
+seconds the thread flushes the recorded rows, prints one line, removes the run's
+temporary folders and ends the process with status 1 (``os._exit``: no summary is
+written); with ``hard_exit=False`` (the default outside the main thread) it only prints.
 
 **Stop.** SIGINT and SIGTERM set a flag; the run ends at the next tick with outcome
 ``interrupted`` (its time and the signal), every row kept, every unit freed. A second
@@ -40,7 +44,10 @@ DEFAULT_GRACE = 10.0
 
 
 class StepTimeout(UavCosimError):
-    """No tick within the watchdog's timeout (raised in the main thread by SIGALRM)."""
+    """No tick within the watchdog's timeout (raised in the master's thread)."""
+
+    def __init__(self, message: str = "no step finished within the step timeout"):
+        super().__init__(message)
 
 
 def _main_thread() -> bool:
@@ -61,25 +68,32 @@ class Watchdog:
         timeout: float = DEFAULT_STEP_TIMEOUT,
         grace: float = DEFAULT_GRACE,
         flush: Callable[[], None] | None = None,
+        hard_exit: bool | None = None,
     ):
         if not timeout > 0.0:
             raise UavCosimError(f"step timeout must be > 0 s, got {timeout!r}")
         self.timeout = float(timeout)
         self.grace = float(grace)
         self.flush = flush
+        self.hard_exit = hard_exit  # None: only when the master runs in the main thread
         self.fired = False
         self._last = time.monotonic()
         self._stop = threading.Event()
+        self._lock = threading.Lock()  # no alarm once close() has begun
         self._thread: threading.Thread | None = None
+        self._target: int | None = None  # the master's thread, if not the main thread
         self._old: Any = None
         self._run: RunInfo | None = None
 
     def start(self, run: RunInfo) -> None:
-        if not _main_thread():
-            return
         self._run = run
         self._last = time.monotonic()
-        self._old = signal.signal(signal.SIGALRM, self._alarm)
+        if _main_thread():
+            self._old = signal.signal(signal.SIGALRM, self._alarm)
+        else:
+            self._target = threading.get_ident()
+        if self.hard_exit is None:
+            self.hard_exit = self._target is None
         self._thread = threading.Thread(target=self._watch, name="uavcosim-watchdog", daemon=True)
         self._thread.start()
 
@@ -92,13 +106,26 @@ class Watchdog:
         while not self._stop.wait(poll):
             idle = time.monotonic() - self._last
             if not self.fired and idle > self.timeout:
-                self.fired = True
-                if main is not None:
-                    signal.pthread_kill(main, signal.SIGALRM)
+                with self._lock:
+                    if self._stop.is_set():
+                        return
+                    self.fired = True
+                    if self._target is not None:
+                        _raise_in(self._target, StepTimeout)
+                    elif main is not None:
+                        signal.pthread_kill(main, signal.SIGALRM)
             elif self.fired and idle > self.timeout + self.grace:
                 self._hard_stop()
+                return
 
     def _hard_stop(self) -> None:
+        if not self.hard_exit:
+            sys.stderr.write(
+                f"uavcosim: a unit call blocked in native code for more than "
+                f"{self.timeout + self.grace:g} s; its thread cannot be stopped\n"
+            )
+            sys.stderr.flush()
+            return
         if self.flush is not None:
             try:
                 self.flush()
@@ -123,13 +150,21 @@ class Watchdog:
 
     def close(self) -> None:
         """Stop the thread and restore the SIGALRM handler (idempotent)."""
-        self._stop.set()
+        with self._lock:
+            self._stop.set()
         if self._thread is not None:
             self._thread.join()
             self._thread = None
         if self._old is not None:
             signal.signal(signal.SIGALRM, self._old)
             self._old = None
+
+
+def _raise_in(thread_id: int, exc: type[BaseException]) -> None:
+    """Raise ``exc`` in the thread ``thread_id`` at its next Python instruction."""
+    import ctypes
+
+    ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(thread_id), ctypes.py_object(exc))
 
 
 class SignalStop:

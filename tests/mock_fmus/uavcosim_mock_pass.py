@@ -46,7 +46,9 @@ class Pass(Fmi2Slave):
         if self.u < -1.0:
             raise ValueError(f"mock failure: u = {self.u} < -1 at t = {current_time}")
         if 0.0 <= self.hang_at <= self.u:
-            time.sleep(3600.0)  # a call that never returns (in the watchdog's reach)
+            end = time.monotonic() + 3600.0  # a call that never returns, in Python code
+            while time.monotonic() < end:  # (a signal or an async exception reaches it)
+                time.sleep(0.05)
         return True
 
 
