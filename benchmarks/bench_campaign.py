@@ -7,6 +7,8 @@ Usage::
         [--controller qanftc] [--rss-cases 500] [--rss-stop-time 0.5]
         [--recycle-after 100] [--leak-check] [--out FILE]
 
+0. **The machine's ceiling**: a fixed pure-Python workload alone and twice side by side
+   (interleaved, 3 rounds): the 2-to-1 ratio two CPU-bound processes can reach here.
 1. **Throughput**: one campaign of ``--cases`` single-rotor cases (one rotor, LOE U[0.2, 0.7]
    at a time inside the run) on a LocalCluster of 1 worker, then of 2; cases per minute over
    the whole call (cluster start-up included) and over the flying alone (from the moment the
@@ -127,6 +129,37 @@ def alone(s, fmu_dir: Path, scratch: Path, count: int) -> dict:
     }
 
 
+# a fixed pure-Python workload (no numpy, no I/O): what one core does with the interpreter
+_WORKLOAD = (
+    "import time\n"
+    "t0 = time.perf_counter()\n"
+    "x = 0.0\n"
+    "for i in range(12_000_000):\n"
+    "    x = (x + i * 1e-9) * 0.999999\n"
+    "print(time.perf_counter() - t0)\n"
+)
+
+
+def machine_scaling(rounds: int = 3) -> dict:
+    """How this machine runs two CPU-bound processes at once: the same workload alone and
+    twice side by side; ``scaling`` = 2 x (alone time / side-by-side time), the ceiling of
+    any 2-to-1 worker ratio here (2.0 on two free cores; less on shared or SMT cores)."""
+
+    def fly(k: int) -> list[float]:
+        procs = [
+            subprocess.Popen([sys.executable, "-c", _WORKLOAD], stdout=subprocess.PIPE, text=True)
+            for _ in range(k)
+        ]
+        return [float(p.communicate()[0]) for p in procs]
+
+    alone_s, pair_s = [], []
+    for _ in range(rounds):  # interleaved, so that a change of load hits both
+        alone_s += fly(1)
+        pair_s += fly(2)
+    a, b = sorted(alone_s)[len(alone_s) // 2], sorted(pair_s)[len(pair_s) // 2]
+    return {"alone_s": a, "side_by_side_s": b, "scaling": 2.0 * a / b}
+
+
 def rss(table) -> dict:
     """Worker memory from the rows: per process its first and last RSS [MB]."""
     by = table.sort_values("worker_cases").groupby("worker_pid")["worker_rss_mb"]
@@ -163,6 +196,7 @@ def main() -> int:
     s = spec(args.cases, args.stop_time, args.step, args.controller)
     scratch = Path(tempfile.mkdtemp(prefix="uavcosim-bench-"))
     try:
+        machine = machine_scaling()
         one = campaign(s, 1, fmu_dir, recycle, scratch)  # builds what is missing first
         two = campaign(s, 2, fmu_dir, recycle, scratch)
         solo = alone(s, fmu_dir, scratch, min(args.alone, args.cases))
@@ -182,6 +216,7 @@ def main() -> int:
         },
         "speedup_2_over_1": two["cases_per_min"] / one["cases_per_min"],
         "speedup_2_over_1_flying": two["cases_per_min_flying"] / one["cases_per_min_flying"],
+        "machine_scaling": machine,
         "alone": solo,
         "overhead_per_case": per_case / solo["warm_s_mean"] - 1,
         "overhead_per_case_flying": per_case_flying / solo["warm_s_mean"] - 1,
@@ -204,6 +239,11 @@ def main() -> int:
     print(
         f"2 / 1 workers: {result['speedup_2_over_1']:.2f}x overall, "
         f"{result['speedup_2_over_1_flying']:.2f}x once up (goal >= 1.8x)"
+    )
+    print(
+        f"this machine, two CPU-bound processes side by side: {machine['scaling']:.2f}x one "
+        f"alone ({machine['alone_s']:.2f} s alone, {machine['side_by_side_s']:.2f} s side by "
+        "side): the ceiling of the 2 / 1 ratio here"
     )
     over, over_up = 100 * result["overhead_per_case"], 100 * result["overhead_per_case_flying"]
     print(

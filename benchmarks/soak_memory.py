@@ -7,7 +7,7 @@ Usage: ``python benchmarks/soak_memory.py [--runs 2000] [--every 100] [--units f
 Every run is a full ``simulate`` of the standard closed loop through the FMUs (fmpy +
 pythonfmu, the units the CLI uses) or, with ``--units in-process``, of the same components
 without FMI (which tells the FMI layer's share of any growth from the rest). Each run
-streams its rows to a CSV in a temporary folder, as ``uavcosim run`` does. The RSS
+streams its rows to a Parquet time series in a temporary folder, as ``uavcosim run`` does. The RSS
 (``/proc/self/statm``) is sampled after the first run and every ``--every`` runs, with the
 live Python objects, ``sys.path`` and the pooled FMU instances.
 
@@ -35,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 from orchestration.build import ensure_fmus, in_process  # noqa: E402
 from orchestration.engine.master import simulate  # noqa: E402
 from orchestration.engine.units import pooled_instances  # noqa: E402
+from orchestration.recording import plan_recording  # noqa: E402
 from orchestration.registry import CONTROLLERS, LOOP_MODELS, MODELS  # noqa: E402
 from orchestration.scenario import get_scenario, standard_system  # noqa: E402
 
@@ -119,9 +120,9 @@ def main() -> int:
     curve = []
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="uavcosim_soak_") as tmp:
-        csv = Path(tmp) / "timeseries.csv"
+        output = plan_recording(system).output(Path(tmp))  # as `uavcosim run` writes it
         for k in range(1, args.runs + 1):
-            r = simulate(system, csv_path=csv)
+            r = simulate(system, output=output)
             if r.outcome.status == "error":
                 print(f"run {k}: {r.outcome}", file=sys.stderr)
                 return 1

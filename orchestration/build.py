@@ -20,7 +20,7 @@ import shutil
 import sys
 import tempfile
 import zipfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 from .errors import UavCosimError
@@ -33,15 +33,18 @@ __all__ = [
     "absolute_imports",
     "available_models",
     "build_fmu",
+    "build_staged",
     "component_class",
     "ensure_fmus",
     "fmu_path",
+    "forget_modules",
     "in_process",
     "is_up_to_date",
     "shipped_files",
     "source_hash",
     "unique_module",
     "validate_fmu_file",
+    "walk_modules",
 ]
 
 DEFAULT_FMU_DIR = Path("build") / "fmus"
@@ -115,10 +118,35 @@ def _imported_modules(path: Path, dotted: str) -> list[tuple[str, list[str], boo
 def _walk_imports(model: str, root: Path) -> tuple[set[Path], list[str]]:
     """Files reached from the slave module of ``model`` and its absolute imports."""
     start = f"{PACKAGE}.{get_model(model).slave_module}"
+    return walk_modules([(start, ())], root, f"FMU {model!r}", f"the slave {start}")
+
+
+def walk_modules(
+    starts: Iterable[tuple[str, Sequence[str]]], root: Path, what: str, importer: str
+) -> tuple[set[Path], list[str]]:
+    """Files of the ``PACKAGE`` modules a file imports, transitively, with the packages on
+    the way; and the absolute imports among those files (one line each).
+
+    ``starts`` are the file's imports, ``(module, names imported from it)`` (any name may
+    be a submodule). An import that is no file below ``root`` raises
+    :class:`UavCosimError` starting with ``what`` and naming ``importer``.
+    """
     files: set[Path] = set()
     absolute: list[str] = []
     seen: set[str] = set()
-    todo = [start]
+    todo: list[str] = []
+
+    def push(mod: str, names: Sequence[str]) -> None:
+        todo.append(mod)
+        for name in names:  # ``from .pkg import sub`` imports the submodule ``sub``
+            try:
+                _module_file(f"{mod}.{name}", root)
+            except LookupError:
+                continue  # a name defined in ``mod``, not a submodule
+            todo.append(f"{mod}.{name}")
+
+    for mod, names in starts:
+        push(mod, names)
     while todo:
         dotted = todo.pop()
         if dotted in seen:
@@ -130,8 +158,7 @@ def _walk_imports(model: str, root: Path) -> tuple[set[Path], list[str]]:
             path = _module_file(dotted, root)
         except LookupError:
             raise UavCosimError(
-                f"FMU {model!r}: module {dotted} (imported by the slave "
-                f"{start}) is not a file below {root}"
+                f"{what}: module {dotted} (imported by {importer}) is not a file below {root}"
             ) from None
         if path is None:
             continue
@@ -139,13 +166,7 @@ def _walk_imports(model: str, root: Path) -> tuple[set[Path], list[str]]:
         for mod, names, is_absolute in _imported_modules(path, dotted):
             if is_absolute:
                 absolute.append(f"{path.relative_to(root)} imports {mod}")
-            todo.append(mod)
-            for name in names:  # ``from .pkg import sub`` imports the submodule ``sub``
-                try:
-                    _module_file(f"{mod}.{name}", root)
-                except LookupError:
-                    continue  # a name defined in ``mod``, not a submodule
-                todo.append(f"{mod}.{name}")
+            push(mod, names)
     return files, sorted(set(absolute))
 
 
@@ -225,8 +246,6 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_FMU_DIR, validate: bool 
     Raises :class:`UavCosimError` for an unknown model, a slave missing in this checkout,
     an absolute ``components`` import among the shipped files, or a failed validation.
     """
-    from pythonfmu import FmuBuilder
-
     spec = get_model(model)
     if model not in available_models():
         raise UavCosimError(
@@ -246,32 +265,45 @@ def build_fmu(model: str, out_dir: Path | str = DEFAULT_FMU_DIR, validate: bool 
     with tempfile.TemporaryDirectory(prefix="uavcosim_build_") as tmp:
         stage = Path(tmp)
         pkg_dir, script = _stage(model, stage, digest)
-        # built beside the target and renamed into place, so that concurrent builders and
-        # readers (parallel runs, test workers) only ever see a complete FMU
-        partial = stage / spec.fmu_file
-        # an FMU of the same version loaded earlier in this process left its modules in
-        # sys.modules: the builder must import the staged copy, not those
-        _forget_modules(pkg_dir.name, script.stem)
-        try:
-            FmuBuilder.build_FMU(script, dest=partial, project_files=[pkg_dir])
-            if validate:
-                problems = validate_fmu_file(partial)
-                if problems:
-                    raise UavCosimError(
-                        f"{target}: fmpy validation found {len(problems)} "
-                        "problem(s): " + "; ".join(problems)
-                    )
-            tmp_target = out_dir / f".{spec.fmu_file}.{os.getpid()}.tmp"
-            shutil.copyfile(partial, tmp_target)
-            os.replace(tmp_target, target)
-        finally:
-            _forget_modules(pkg_dir.name, script.stem)
-            while str(stage) in sys.path:
-                sys.path.remove(str(stage))
+        build_staged(script, pkg_dir, target, validate)
     return target
 
 
-def _forget_modules(pkg: str, stem: str) -> None:
+def build_staged(script: Path, pkg_dir: Path, target: Path, validate: bool = True) -> None:
+    """Build the FMU of a staged entry module ``script`` and its package ``pkg_dir`` (both
+    in one staging folder) with pythonfmu, validate it, and move it to ``target``.
+
+    Raises :class:`UavCosimError` for a failed validation.
+    """
+    from pythonfmu import FmuBuilder
+
+    stage = script.parent
+    # built beside the target and renamed into place, so that concurrent builders and
+    # readers (parallel runs, test workers) only ever see a complete FMU
+    partial = stage / target.name
+    # an FMU of the same version loaded earlier in this process left its modules in
+    # sys.modules: the builder must import the staged copy, not those
+    forget_modules(pkg_dir.name, script.stem)
+    try:
+        FmuBuilder.build_FMU(script, dest=partial, project_files=[pkg_dir])
+        if validate:
+            problems = validate_fmu_file(partial)
+            if problems:
+                raise UavCosimError(
+                    f"{target}: fmpy validation found {len(problems)} "
+                    "problem(s): " + "; ".join(problems)
+                )
+        tmp_target = target.parent / f".{target.name}.{os.getpid()}.tmp"
+        shutil.copyfile(partial, tmp_target)
+        os.replace(tmp_target, target)
+    finally:
+        forget_modules(pkg_dir.name, script.stem)
+        while str(stage) in sys.path:
+            sys.path.remove(str(stage))
+
+
+def forget_modules(pkg: str, stem: str) -> None:
+    """Drop the package ``pkg``, its modules and the module ``stem`` from ``sys.modules``."""
     for name in [m for m in sys.modules if m == pkg or m.startswith(pkg + ".") or m == stem]:
         del sys.modules[name]
     importlib.invalidate_caches()

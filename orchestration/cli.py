@@ -2,7 +2,8 @@
 
 Subcommands:
 
-``build``      build and validate the FMUs;
+``build``      build and validate the FMUs, or the FMU of a controller file (``.py``);
+``new``        write a controller file to start from (``new controller NAME``);
 ``run``        fly one closed loop (scenario + controller, a system file or an SSP);
 ``validate``   fmpy validation and the port-contract check of FMU files;
 ``compare``    fly several controllers on one scenario, one report (MD + HTML);
@@ -128,19 +129,37 @@ def _note(msg: str) -> None:
 
 # -- commands -------------------------------------------------------------------------
 def cmd_build(args: argparse.Namespace) -> int:
+    from .app.own_controller import build_controller, is_controller_file
     from .build import build_fmu
 
     models = args.models or available_models()
     for m in models:
         t = time.perf_counter()
-        path = build_fmu(m, args.out)
-        print(f"built {path}  (validated: 0 problems, {time.perf_counter() - t:.1f} s)")
+        if is_controller_file(m):
+            path = build_controller(Path(m), Path(args.out))
+            checked = "validated: 0 problems, contract: 0 differences"
+        else:
+            path = build_fmu(m, args.out)
+            checked = "validated: 0 problems"
+        print(f"built {path}  ({checked}, {time.perf_counter() - t:.1f} s)")
+    return 0
+
+
+def cmd_new(args: argparse.Namespace) -> int:
+    from .app.own_controller import new_controller
+
+    paths = new_controller(args.name, Path(args.dir), overwrite=args.overwrite)
+    for path in paths:
+        print(f"wrote {path}")
+    print(f"next: uavcosim run --scenario nominal --controller {paths[0]}")
     return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     from .app.run import RunRequest, run
 
+    if args.record_every is not None and not args.quiet:
+        _note("uavcosim run: --record-every is deprecated: use --output-interval (N x --step)")
     req = RunRequest(
         fmu_dir=Path(args.fmu_dir),
         system_file=Path(args.system) if args.system else None,
@@ -153,7 +172,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         params=args.param or [],
         out=Path(args.out) if args.out else None,
         overwrite=args.overwrite,
+        record=args.record,
+        output_interval=args.output_interval,
         record_every=args.record_every,
+        timeseries_format=args.format,
         plots=not args.no_plots,
         step_timeout=args.step_timeout,
         tracking=TrackingRules(args.tracking_eos, args.tracking_psi, args.tracking_recovery),
@@ -427,12 +449,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser("build", help="build and validate the FMUs")
     b.add_argument("--out", default=str(DEFAULT_FMU_DIR), help="output folder [build/fmus]")
-    b.add_argument("models", nargs="*", help="FMU models to build (default: all)")
+    b.add_argument(
+        "models",
+        nargs="*",
+        help="FMU models, or controller files FILE.py (contract-checked) (default: all models)",
+    )
     b.set_defaults(func=cmd_build)
+
+    nw = sub.add_parser("new", help="write a controller file to start from, with a README")
+    nw.add_argument("kind", choices=("controller",), help="what to write")
+    nw.add_argument("name", help="module name, a Python identifier: writes NAME.py, README.md")
+    nw.add_argument("--dir", default=".", help="folder to write into [the current folder]")
+    nw.add_argument("--overwrite", action="store_true", help="replace existing files")
+    nw.set_defaults(func=cmd_new)
 
     r = sub.add_parser("run", help="run a closed-loop co-simulation")
     r.add_argument(
-        "--controller", help=f"{' | '.join(sorted(CONTROLLERS))} | PATH.fmu [{DEFAULT_CONTROLLER}]"
+        "--controller",
+        help=f"{' | '.join(sorted(CONTROLLERS))} | PATH.fmu | FILE.py [{DEFAULT_CONTROLLER}]",
     )
     r.add_argument("--scenario", help=f"{scenarios} | FILE [paper]")
     r.add_argument(
@@ -465,8 +499,36 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="INSTANCE.NAME=VALUE",
         help="set an FMU parameter (repeatable)",
     )
+    from .engine.observers import DEFAULT_FORMAT, TIMESERIES_FORMATS
+    from .recording import NOT_RECORDED_BY_DEFAULT, RECORD_ALL
+
     r.add_argument(
-        "--record-every", type=_positive_int, default=1, help="record one row every N steps [1]"
+        "--record",
+        action="append",
+        metavar="VARS",
+        help=f"variables to write to the time series: names, globs (plant.*) or {RECORD_ALL}; "
+        "repeatable or comma-separated [every output but "
+        f"{', '.join(NOT_RECORDED_BY_DEFAULT)}]",
+    )
+    r.add_argument(
+        "--format",
+        choices=TIMESERIES_FORMATS,
+        default=DEFAULT_FORMAT,
+        help=f"time-series file: parquet (units in its schema) or csv (+ columns.json) "
+        f"[{DEFAULT_FORMAT}]",
+    )
+    every = r.add_mutually_exclusive_group()
+    every.add_argument(
+        "--output-interval",
+        type=_positive_float,
+        metavar="S",
+        help="time between rows of the time series [s], a whole number of steps [the step]",
+    )
+    every.add_argument(
+        "--record-every",
+        type=_positive_int,
+        metavar="N",
+        help="deprecated, use --output-interval: one row every N steps",
     )
     r.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     loud = r.add_mutually_exclusive_group()
@@ -499,7 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument(
         "--controllers",
         default=",".join(CONTROLLERS),
-        help=f"comma-separated names or FMU paths [{','.join(CONTROLLERS)}]",
+        help=f"comma-separated names, FMU paths or controller files [{','.join(CONTROLLERS)}]",
     )
     c.add_argument(
         "--step", type=_positive_float, default=DEFAULT_STEP, help="communication step [s]"
@@ -520,7 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument(
         "--controller",
         default=DEFAULT_CONTROLLER,
-        help=f"{' | '.join(CONTROLLERS)} | PATH.fmu [{DEFAULT_CONTROLLER}]",
+        help=f"{' | '.join(CONTROLLERS)} | PATH.fmu | FILE.py [{DEFAULT_CONTROLLER}]",
     )
     e.add_argument("--scenario", default="paper", help=f"{scenarios} | FILE")
     e.add_argument(
@@ -613,6 +675,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("uavcosim: interrupted\n")
         return 130
+    except OSError as e:  # a full disk or a vanished folder while writing results
+        where = f": {e.filename}" if e.filename else ""
+        reason = e.strerror or e
+        sys.stderr.write(f"uavcosim {args.command}: error: cannot write{where}: {reason}\n")
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -178,5 +178,5 @@ def check_memory(system: System, columns: int, record_every: int = 1) -> None:
     raise SystemFileError(
         f"{system.source}: experiment: recording {rows} rows x {columns} columns takes "
         f"{need / 2**30:.3g} GiB, more than {RECORD_MEMORY_FRACTION:g} of this machine's "
-        f"{total / 2**30:.3g} GiB: use a larger step or --record-every, or a shorter stop time"
+        f"{total / 2**30:.3g} GiB: use a larger step or a shorter stop time"
     )

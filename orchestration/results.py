@@ -1,4 +1,5 @@
-"""The results folder of one run: ``timeseries.csv``, ``summary.json``, PNG figures."""
+"""The results folder of one run: the time series (``timeseries.parquet``, or
+``timeseries.csv`` with ``columns.json``; :mod:`.recording`), ``summary.json``, PNG figures."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from .engine.observers import COLUMNS_FILE
 from .provenance import provenance, utc_now
 from .system import System
 from .uav.verdict import TrackingRules, tracking_verdict
@@ -21,7 +23,7 @@ from .util import json_text, sha256_file, to_jsonable
 if TYPE_CHECKING:
     from .engine.master import RunResult
 
-PACKAGES = ("uavcosim", "fmpy", "pythonfmu", "numpy", "pandas", "matplotlib")
+PACKAGES = ("uavcosim", "fmpy", "pythonfmu", "numpy", "pandas", "pyarrow", "matplotlib")
 RESULTS_ROOT = Path("results")  # parent of the run folders made when no --out is given
 
 
@@ -153,6 +155,18 @@ def run_metrics(df: pd.DataFrame, system: System) -> dict[str, Any]:
     )
 
 
+def _files(result: RunResult) -> dict[str, str]:
+    """The files of a run folder the summary names: the time series (and the CSV's
+    column file) when one was written, the summary."""
+    files: dict[str, str] = {}
+    if result.output is not None:
+        files["timeseries"] = result.output.path.name
+        if result.output.format == "csv":
+            files["columns"] = COLUMNS_FILE
+    files["summary"] = "summary.json"
+    return files
+
+
 def write_summary(
     result: RunResult,
     system: System,
@@ -166,7 +180,11 @@ def write_summary(
 ) -> dict[str, Any]:
     """Compute the metrics and the tracking verdict (``rules``, :mod:`.uav.verdict`), draw
     the figures and write ``summary.json``; return it. ``command`` (default ``sys.argv``),
-    ``started`` (UTC) and ``source`` (system, SSP or scenario file) go to its provenance."""
+    ``started`` (UTC) and ``source`` (system, SSP or scenario file) go to its provenance.
+
+    The metrics and figures use ``result.data`` (every row the master kept), whatever the
+    time-series file records; ``rows`` counts the rows of that file (of ``result.data``
+    when the run wrote none) and ``timeseries`` describes it."""
 
     df = result.data
     summary: dict[str, Any] = {
@@ -175,7 +193,7 @@ def write_summary(
         "algorithm": result.algorithm,
         "order": result.order,
         "steps": result.steps,
-        "rows": int(len(df)),
+        "rows": int(result.rows_written if result.output is not None else len(df)),
         "wall_time_s": result.wall_time,
         "us_per_macro_step": 1e6 * result.wall_time / max(result.steps, 1),
     }
@@ -213,6 +231,15 @@ def write_summary(
         except Exception as e:  # noqa: BLE001 - figures must never lose a run's data
             summary["figures_error"] = f"{type(e).__name__}: {e}"
     summary["figures"] = figures
-    summary["files"] = {"timeseries": "timeseries.csv", "summary": "summary.json"}
+    summary["files"] = _files(result)
+    if result.output is not None:
+        o = result.output
+        summary["timeseries"] = {
+            "file": o.path.name,
+            "format": o.format,
+            "rows": result.rows_written,
+            "output_interval_s": o.every * system.step,
+            "columns": list(o.columns or ()),
+        }
     (out_dir / "summary.json").write_text(json_text(to_jsonable(summary)) + "\n")
     return summary

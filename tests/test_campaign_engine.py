@@ -99,9 +99,10 @@ def alone(out: Path, case_id: str, controller: str, fmu_dir: Path, tmp: Path):
         algorithm="gauss-seidel",
         out=tmp / f"{case_id}-{Path(controller).stem}",
         plots=False,
+        record=["all"],  # every column, as the campaign keeps them
     )
     done = run(req)
-    return done.summary, pd.read_csv(done.out_dir / "timeseries.csv").astype(float)
+    return done.summary, pd.read_parquet(done.out_dir / "timeseries.parquet").astype(float)
 
 
 def nanmax(values) -> float:

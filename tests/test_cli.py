@@ -52,7 +52,7 @@ def test_pid_flies_nominal_through_the_built_fmus(fmu_dir, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "outcome: completed" in printed and str(out) in printed
     for f in (
-        "timeseries.csv",
+        "timeseries.parquet",
         "summary.json",
         "positions.png",
         "angles.png",
@@ -61,7 +61,7 @@ def test_pid_flies_nominal_through_the_built_fmus(fmu_dir, tmp_path, capsys):
         "trajectory_3d.png",
     ):
         assert (out / f).exists() and (out / f).stat().st_size > 0, f
-    df = pd.read_csv(out / "timeseries.csv")
+    df = pd.read_parquet(out / "timeseries.parquet")
     assert len(df) == 70001 and df["time"].iloc[-1] == pytest.approx(70.0)
     err = eos_errors(df)
     assert err.max() < 0.3, err
@@ -154,7 +154,7 @@ parameters = {{ x0_z = 2.0 }}
     assert main(["run", "--system", str(sysf), "--out", str(out), "--no-plots"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["outcome"]["status"] == "crashed" and "ground impact" in s["outcome"]["reason"]
-    df = pd.read_csv(out / "timeseries.csv")
+    df = pd.read_parquet(out / "timeseries.parquet")
     # free fall from 2 m: z crosses -0.2 m after about sqrt(2*2.2/9.81) = 0.67 s
     assert s["outcome"]["time"] == pytest.approx(df["time"].iloc[-1])
     assert 0.6 < s["outcome"]["time"] < 0.75

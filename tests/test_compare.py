@@ -33,7 +33,7 @@ def test_sosmc_tracks_nominal_through_the_fmus(fmu_dir, tmp_path):
         )
         == 0
     )
-    err = eos_errors(pd.read_csv(out / "timeseries.csv"))
+    err = eos_errors(pd.read_parquet(out / "timeseries.parquet"))
     assert err.max() < 0.2, err
 
 
@@ -90,7 +90,9 @@ def test_compare_writes_both_reports_with_every_metric_filled(fmu_dir, tmp_path,
     assert htm.count("<table>") == 8 and htm.count("data:image/png;base64,") == 5
     assert re.search(r"<li><b>SOSMC</b>: completed", htm)
     for name in ("QANFTC", "SOSMC", "PID"):
-        assert (out / name / "summary.json").exists() and (out / name / "timeseries.csv").exists()
+        assert (out / name / "summary.json").exists() and (
+            out / name / "timeseries.parquet"
+        ).exists()
 
 
 def test_compare_refuses_an_incompatible_controller(mock_fmus, fmu_dir, tmp_path, capsys):

@@ -65,6 +65,8 @@ def test_run_system_ssp_flies_like_the_standard_run(exported, fmu_dir, tmp_path)
                 "--out",
                 str(a),
                 "--no-plots",
+                "--record",
+                "all",
             ]
         )
         == 0
@@ -82,13 +84,15 @@ def test_run_system_ssp_flies_like_the_standard_run(exported, fmu_dir, tmp_path)
                 "--out",
                 str(b),
                 "--no-plots",
+                "--record",
+                "all",
                 "--fmu-dir",
                 str(fmu_dir),
             ]
         )
         == 0
     )
-    da, db = pd.read_csv(a / "timeseries.csv"), pd.read_csv(b / "timeseries.csv")
+    da, db = pd.read_parquet(a / "timeseries.parquet"), pd.read_parquet(b / "timeseries.parquet")
     assert list(da.columns) == list(db.columns)
     assert np.array_equal(da.to_numpy(), db.to_numpy())
 

@@ -193,15 +193,27 @@ def private_tmp(tmp_path):
     return d, {**os.environ, "TMPDIR": str(d)}
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
-def test_cli_run_interrupted_writes_its_results(fmu_dir, tmp_path, private_tmp, signum):
+def _file_rows(path: Path) -> int:
+    """Rows of a time-series file (a Parquet file must be complete, footer and all)."""
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        return pq.read_table(path).num_rows
+    return len(path.read_text().splitlines()) - 1
+
+
+@pytest.mark.parametrize(
+    "signum,fmt",
+    [(signal.SIGTERM, "parquet"), (signal.SIGINT, "parquet"), (signal.SIGTERM, "csv")],
+)
+def test_cli_run_interrupted_writes_its_results(fmu_dir, tmp_path, private_tmp, signum, fmt):
     tmp, env = private_tmp
     out = tmp_path / "run"
-    args = ["run", "--fmu-dir", str(fmu_dir), "--out", str(out), "--no-plots"]
+    args = ["run", "--fmu-dir", str(fmu_dir), "--out", str(out), "--no-plots", "--format", fmt]
     p = _cli([*args, "--step", "0.01", "--stop-time", "600"], env)
-    csv = partial_of(out) / "timeseries.csv"
+    series = partial_of(out) / f"timeseries.{fmt}"
     deadline = time.monotonic() + 120
-    while not (csv.exists() and csv.stat().st_size > 0) and time.monotonic() < deadline:
+    while not (series.exists() and series.stat().st_size > 0) and time.monotonic() < deadline:
         time.sleep(0.2)
     time.sleep(1.0)
     p.send_signal(signum)
@@ -210,8 +222,8 @@ def test_cli_run_interrupted_writes_its_results(fmu_dir, tmp_path, private_tmp, 
     assert "Traceback" not in err and "outcome: interrupted" in printed + err
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"]["status"] == "interrupted"
-    rows = len((out / "timeseries.csv").read_text().splitlines()) - 1
-    assert rows == summary["rows"] >= 2  # every row computed is on disk
+    rows = _file_rows(out / f"timeseries.{fmt}")
+    assert rows == summary["rows"] == summary["steps"] + 1 >= 2  # every row computed is on disk
     assert not partial_of(out).exists() and list(tmp.iterdir()) == []
 
 

@@ -600,3 +600,68 @@ def test_an_fmu_that_fails_to_unpack_leaves_no_temp_folder(tmp_path: Path, monke
     with pytest.raises(Exception):  # noqa: B017, PT011 - zlib.error or BadZipFile
         extract_fmu(fmu)
     assert not list(scratch.iterdir())
+
+
+@pytest.mark.parametrize("when", ["mid-run", "at-close", "summary"])
+def test_a_full_disk_ends_the_run_with_an_error_outcome(
+    fmu_dir: Path, tmp_path: Path, monkeypatch, capsys, when: str
+):
+    """ENOSPC while writing results: the time series (mid-run, or its last rows at close)
+    gives outcome ``error`` with the summary written and exit 1; a summary that cannot be
+    written either gives one line and exit 1. No traceback, no temp folder left."""
+    import errno
+    import tempfile
+
+    from orchestration.cli import main
+    from orchestration.engine import observers
+
+    full = OSError(errno.ENOSPC, "No space left on device")
+
+    def disk_full(self, block):
+        raise full
+
+    if when == "mid-run":
+        monkeypatch.setattr(observers.TimeseriesWriter.__init__, "__defaults__", (20,))
+        calls = {"n": 0}
+        orig = observers._ParquetSink.write
+
+        def write(self, block):
+            calls["n"] += 1
+            if calls["n"] >= 3:
+                raise full
+            orig(self, block)
+
+        monkeypatch.setattr(observers._ParquetSink, "write", write)
+    elif when == "at-close":
+        monkeypatch.setattr(observers._ParquetSink, "write", disk_full)
+    else:
+        import orchestration.results as results
+
+        def no_space(*args, **kwargs):
+            raise OSError(errno.ENOSPC, "No space left on device", "summary.json")
+
+        monkeypatch.setattr(results, "json_text", no_space)
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    out = tmp_path / "run"
+    code = main(
+        ["run", "--controller", "pid", "--scenario", "nominal", "--step", "0.01"]
+        + ["--stop-time", "1", "--no-plots", "--fmu-dir", str(fmu_dir), "--out", str(out), "-q"]
+    )
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 1
+    assert not any("Traceback" in ln for ln in err)
+    assert not list(scratch.iterdir())
+    if when == "summary":
+        assert len(err) == 1 and "cannot write" in err[0] and "No space left" in err[0]
+        return
+    summary = json.loads((out / "summary.json").read_text())
+    o = summary["outcome"]
+    assert o["status"] == "error" and "cannot write the time series" in o["reason"]
+    assert "No space left on device" in o["reason"]
+    if when == "mid-run":  # two chunks of 20 rows reached the file before the disk filled
+        assert "after 40 rows" in o["reason"] and o["time"] == pytest.approx(0.59)
+    else:
+        assert "the flight itself ended completed" in o["reason"]
+    assert summary["steps"] > 0 and summary["metrics"]  # the flight's data was kept

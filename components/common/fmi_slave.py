@@ -175,6 +175,12 @@ class ComponentSlave(Fmi2Slave):
                 ),
                 nested=False,
             )
+        # value reference -> index of each input and output (the fast get_real/set_real)
+        self._in_index = {self._vr(name): i for i, name in enumerate(cls.INPUTS)}
+        self._out_index = {self._vr(name): j for j, name in enumerate(cls.OUTPUTS)}
+
+    def _vr(self, name: str) -> int:
+        return next(vr for vr, v in self.vars.items() if v.name == name)
 
     # -- registration -------------------------------------------------------------------
     def _register_parameter(self, name, default, unit, desc):
@@ -229,6 +235,34 @@ class ComponentSlave(Fmi2Slave):
             self._y = comp.evaluate(self._t, self._u)
             self._dirty = False
         return self._y[j]
+
+    # -- the master's calls: values by reference, without pythonfmu's per-variable loop ---
+    def get_real(self, vrs):
+        """Outputs by value reference, as ``Fmi2Slave.get_real`` (the same floats); any
+        other reference (an input, a parameter, a wrong type) takes pythonfmu's path."""
+        index = self._out_index
+        try:
+            at = [index[vr] for vr in vrs]
+        except KeyError:
+            return Fmi2Slave.get_real(self, vrs)
+        if self._dirty:
+            comp = self._comp if self._comp is not None else self._build()
+            self._y = comp.evaluate(self._t, self._u)
+            self._dirty = False
+        y = self._y
+        return [float(y[j]) for j in at]
+
+    def set_real(self, vrs, values):
+        """Inputs by value reference, as ``Fmi2Slave.set_real``; any other reference takes
+        pythonfmu's path."""
+        index = self._in_index
+        if not all(vr in index for vr in vrs):
+            return Fmi2Slave.set_real(self, vrs, values)
+        u = self._u
+        for vr, v in zip(vrs, values):
+            u[index[vr]] = v
+        self._dirty = True
+        return None
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         comp = self._comp if self._comp is not None else self._build()

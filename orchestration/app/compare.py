@@ -42,10 +42,12 @@ def _run_controller(
 ) -> dict[str, Any]:
     """One controller's flight (a fan-out job): its summary and a figure frame.
 
-    Writes ``timeseries.csv`` and ``summary.json`` into ``out_dir`` and a frame decimated
-    to 10 ms, ``figure_data.pkl``, whose path is returned under ``frame``.
+    Writes the time series (``timeseries.parquet``, the default recording of
+    :mod:`..recording`) and ``summary.json`` into ``out_dir`` and a frame decimated to
+    10 ms, ``figure_data.pkl``, whose path is returned under ``frame``.
     """
     from ..engine.master import simulate
+    from ..recording import plan_recording
     from ..results import write_summary
     from ..scenario import get_scenario, standard_system
 
@@ -63,7 +65,7 @@ def _run_controller(
     )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    r = simulate(system, csv_path=out / "timeseries.csv")
+    r = simulate(system, output=plan_recording(system).output(out))
     summary = write_summary(r, system, out, plots=False)
     every = max(1, int(round(0.01 / step)))
     frame = out / "figure_data.pkl"

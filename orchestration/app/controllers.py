@@ -16,8 +16,9 @@ def resolve_controller(name: str, fmu_dir: Path) -> tuple[Path, str | None]:
     Parameters
     ----------
     name : str
-        A registered controller key (``pid``, ``qanftc``, ``sosmc``; any case) or the
-        path of a user ``.fmu`` file.
+        A registered controller key (``pid``, ``qanftc``, ``sosmc``; any case), the
+        path of a user ``.fmu`` file, or of a controller file (``.py``, built into
+        ``fmu_dir/own/`` when it changed: :mod:`.own_controller`).
     fmu_dir : pathlib.Path
         Where the project's FMUs are built.
 
@@ -29,8 +30,9 @@ def resolve_controller(name: str, fmu_dir: Path) -> tuple[Path, str | None]:
     Raises
     ------
     UavCosimError
-        Unknown name, a controller missing from this checkout, or a user FMU that does
-        not exist or cannot be an FMU (:func:`orchestration.inputs.check_fmu`).
+        Unknown name, a controller missing from this checkout, a user FMU that does
+        not exist or cannot be an FMU (:func:`orchestration.inputs.check_fmu`), or a
+        controller file that cannot be built (one line naming it).
     """
     key = name.lower()
     if key in CONTROLLERS:
@@ -41,10 +43,15 @@ def resolve_controller(name: str, fmu_dir: Path) -> tuple[Path, str | None]:
             )
         return fmu_dir / get_model(model).fmu_file, model
     path = Path(name)
+    from .own_controller import controller_fmu, is_controller_file
+
+    if is_controller_file(path):
+        return controller_fmu(path, fmu_dir, "--controller"), None
     if path.suffix.lower() != ".fmu":
         raise UavCosimError(
             f"--controller: unknown controller {name!r}; use one of "
-            f"{', '.join(sorted(CONTROLLERS))} or the path of an .fmu file"
+            f"{', '.join(sorted(CONTROLLERS))}, the path of an .fmu file or of a "
+            "controller file (.py)"
         )
     if not path.exists():
         raise UavCosimError(f"--controller: FMU file not found: {path}")

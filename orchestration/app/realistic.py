@@ -183,7 +183,7 @@ def fly(flight: Flight, fmu_dir: str, out_dir: str) -> dict[str, Any]:
     out = Path(out_dir) / flight.label
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    r = simulate(system, csv_path=out / "timeseries.csv")
+    r = simulate(system)  # the study keeps summaries and figures, no time series
     wall = time.perf_counter() - t0
     summary = write_summary(r, system, out, plots=False)
     result = {
@@ -200,7 +200,6 @@ def fly(flight: Flight, fmu_dir: str, out_dir: str) -> dict[str, Any]:
         frame = out / "figure_data.pkl"
         r.data.iloc[::every].reset_index(drop=True).to_pickle(frame)
         result["frame"] = str(frame)
-    (out / "timeseries.csv").unlink()  # the study keeps summaries and figures, not 70 MB CSVs
     return result
 
 

@@ -2,7 +2,8 @@
 
 The system comes either from a system file (TOML/JSON) or an SSP, or from a scenario and
 a controller (the standard closed loop). ``--param`` overrides are applied on top; the
-run writes ``timeseries.csv``, ``summary.json`` and (unless disabled) the figures.
+run writes its time series (``timeseries.parquet`` or ``timeseries.csv``, the variables and
+interval of :mod:`..recording`), ``summary.json`` and (unless disabled) the figures.
 """
 
 from __future__ import annotations
@@ -13,10 +14,12 @@ from pathlib import Path
 from typing import Any
 
 from ..engine.master import RunResult, simulate
+from ..engine.observers import DEFAULT_FORMAT
 from ..engine.watchdog import DEFAULT_STEP_TIMEOUT, SignalStop
 from ..errors import UavCosimError
 from ..preflight import check_system
 from ..provenance import utc_now
+from ..recording import plan_recording
 from ..registry import DEFAULT_CONTROLLER
 from ..results import RESULTS_ROOT, write_summary
 from ..system import DEFAULT_ALGORITHM, DEFAULT_STEP, System, load_system
@@ -56,8 +59,17 @@ class RunRequest:
         renamed when the run ends (:mod:`.folders`).
     overwrite : bool
         Replace an existing non-empty ``out`` (once the new result is complete).
-    record_every : int
-        Record one row every N steps.
+    record : sequence of str, optional
+        Variables or globs to record (``--record``; each may be a comma-separated list;
+        ``all``); None: the default of :mod:`..recording`.
+    output_interval : float, optional
+        [s] between two rows of the time series, a whole number of steps; None: every
+        step.
+    record_every : int, optional
+        Deprecated: one row every N steps (``output_interval = N * step``); excludes
+        ``output_interval``.
+    timeseries_format : str
+        ``parquet`` (units in the schema) or ``csv`` (units in ``columns.json``).
     plots : bool
         Draw the PNG figures.
     step_timeout : float, optional
@@ -79,7 +91,10 @@ class RunRequest:
     params: Sequence[tuple[str, str, Any]] = field(default_factory=list)
     out: Path | None = None
     overwrite: bool = False
-    record_every: int = 1
+    record: Sequence[str] | None = None
+    output_interval: float | None = None
+    record_every: int | None = None
+    timeseries_format: str = DEFAULT_FORMAT
     plots: bool = True
     step_timeout: float | None = DEFAULT_STEP_TIMEOUT
     tracking: TrackingRules | None = None
@@ -221,8 +236,12 @@ def run(
         crash is an outcome in the summary, not an error.
     """
     system, label = build_system(req, note)
-    # parameters against the FMUs, runnable binaries, memory: exit 2 before any folder
-    check_system(system, req.record_every)
+    # parameters against the FMUs, runnable binaries, memory, what to record: exit 2
+    # before any folder (every step is kept in memory for the metrics)
+    check_system(system)
+    recording = plan_recording(
+        system, req.record, req.output_interval, req.record_every, req.timeseries_format
+    )
     out = req.out if req.out is not None else new_run_path(RESULTS_ROOT, label)
     check_out(out, req.overwrite)
     with ResultsFolder(out, req.overwrite) as folder, SignalStop() as stop:
@@ -230,9 +249,8 @@ def run(
         started = utc_now()
         result = simulate(
             system,
-            csv_path=folder.path / "timeseries.csv",
+            output=recording.output(folder.path),
             progress=progress,
-            record_every=req.record_every,
             observers=[stop],
             step_timeout=req.step_timeout,
         )

@@ -12,13 +12,25 @@ from __future__ import annotations
 
 import time as _time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import FmuCallError, UavCosimError
 from .algorithms import Algorithm, make_algorithm
-from .observers import FiniteGuard, Observer, Outcome, Progress, Recorder, RunInfo
+from .observers import (
+    TIME,
+    TIME_INFO,
+    FiniteGuard,
+    Observer,
+    Outcome,
+    Output,
+    Progress,
+    Recorder,
+    RecordingError,
+    RunInfo,
+    TimeseriesWriter,
+)
 from .units import Unit, make_units
 from .watchdog import StepTimeout, Watchdog
 
@@ -27,7 +39,7 @@ if TYPE_CHECKING:
 
     from ..system import System
 
-__all__ = ["Outcome", "RunResult", "simulate"]
+__all__ = ["Outcome", "Output", "RunResult", "describe_columns", "simulate"]
 
 
 @dataclass
@@ -41,8 +53,39 @@ class RunResult:
     algorithm: str
     wall_time: float  # [s] of the stepping loop
     steps: int  # the last tick reached
-    csv_path: Path | None = None
+    output: Output | None = None  # the time-series file written (its columns), if any
+    rows_written: int = 0  # rows in that file
     messages: dict[str, list[str]] = field(default_factory=dict)  # instance -> FMU log
+
+
+def describe_columns(system: System) -> dict[str, dict[str, str]]:
+    """Column -> ``{"unit", "description"}`` of a run of ``system``, in row order: ``time``
+    [s], then every output of every instance in declaration order, as the FMU's model
+    description (or the component's ``UNITS``/``DESCRIPTIONS``) declares it (a unit given
+    only through the variable's ``declaredType`` is taken from that type)."""
+    from ..modeldesc import read_cosim_description
+
+    out = {TIME: dict(TIME_INFO)}
+    for name, inst in system.instances.items():
+        if inst.component is not None:
+            cls = inst.component
+            for o in cls.OUTPUTS:
+                out[f"{name}.{o}"] = {
+                    "unit": cls.UNITS.get(o) or "",
+                    "description": cls.DESCRIPTIONS.get(o) or "",
+                }
+            continue
+        if inst.fmu is None:
+            raise UavCosimError(f"instance {name!r}: neither an FMU nor a component")
+        md = read_cosim_description(inst.fmu, f"instance {name!r}")
+        for v in md.modelVariables:
+            if v.causality == "output":
+                unit = v.unit or getattr(v.declaredType, "unit", None)
+                out[f"{name}.{v.name}"] = {
+                    "unit": unit or "",
+                    "description": v.description or "",
+                }
+    return out
 
 
 def simulate(
@@ -53,19 +96,22 @@ def simulate(
     observers: Sequence[Observer] = (),
     step_timeout: float | None = None,
     step_timeout_exit: bool | None = None,
+    output: Output | None = None,
 ) -> RunResult:
-    """Run ``system``; stream the outputs to ``csv_path``; return a :class:`RunResult`.
+    """Run ``system``; stream rows to the ``output`` file; return a :class:`RunResult`.
 
     Parameters
     ----------
     system : System
         A validated system; its ``outcome`` rules supply the run's crash monitor.
     csv_path : path-like, optional
-        Where the recorder streams the rows (CSV, chunks of 5000 rows).
+        Shorthand for ``output=Output(csv_path, "csv", every=record_every)``: every column
+        of the rows kept in memory, as CSV.
     progress : callable, optional
         ``progress(k, n_steps)``, about 200 times per run and once at its end.
     record_every : int
-        Record every ``record_every``-th tick (the last row is always kept).
+        Keep every ``record_every``-th tick in ``RunResult.data`` (the last row is always
+        kept).
     observers : sequence of Observer
         Extra observers, called after the recorder, the finiteness guard and the monitor.
     step_timeout : float, optional
@@ -74,28 +120,30 @@ def simulate(
     step_timeout_exit : bool, optional
         End the process when a call stays blocked in native code past the timeout and its
         grace; None: only when the master runs in the main thread.
+    output : Output, optional
+        The time-series file: its format, columns and row interval (independent of
+        ``record_every``); its metadata default to :func:`describe_columns`.
 
     A crash verdict or an FMU failure ends the run early with the outcome recorded and
-    every row computed so far kept (in the CSV and in ``RunResult.data``). Errors in the
-    system description raise before anything runs.
+    every row computed so far kept (in the file, closed and valid, and in
+    ``RunResult.data``). Errors in the system description raise before anything runs.
     """
-    if not isinstance(record_every, int) or isinstance(record_every, bool) or record_every < 1:
-        raise UavCosimError(f"record_every must be a positive integer, got {record_every!r}")
-    csv = Path(csv_path) if csv_path is not None else None
-    recorder = Recorder(csv, every=record_every)
-    watchers: list[Observer] = [recorder, FiniteGuard(), system.outcome.monitor()]
-    if progress is not None:
-        watchers.append(Progress(progress))
-    watchers.extend(observers)
-    if step_timeout is not None:
-        watchers.append(Watchdog(step_timeout, flush=recorder.flush, hard_exit=step_timeout_exit))
+    if csv_path is not None:
+        if output is not None:
+            raise UavCosimError("simulate: give csv_path or output, not both")
+        output = Output(Path(csv_path), "csv", every=record_every)
+    recorder, writer, watchers = _watchers(
+        system, record_every, output, progress, observers, step_timeout, step_timeout_exit
+    )
     units = make_units(system)
     started: list[Unit] = []
     try:
+        if writer is not None and writer.output.metadata is None:
+            writer.output = replace(writer.output, metadata=describe_columns(system))
         system.check_ports({n: u.describe() for n, u in units.items()})
         algorithm = make_algorithm(system, units)
         names = list(system.instances)
-        columns = ["time"] + [f"{n}.{o}" for n in names for o in units[n].outputs]
+        columns = [TIME] + [f"{n}.{o}" for n in names for o in units[n].outputs]
         for n in names:
             units[n].instantiate()
             started.append(units[n])
@@ -118,7 +166,8 @@ def simulate(
             if isinstance(w, Watchdog):
                 w.close()
         units.close()
-        recorder.close()
+        if writer is not None:
+            writer.close()
     return RunResult(
         outcome=outcome,
         data=recorder.frame(),
@@ -127,9 +176,35 @@ def simulate(
         algorithm=algorithm.name,
         wall_time=wall,
         steps=steps,
-        csv_path=csv,
+        output=replace(writer.output, columns=tuple(writer.columns)) if writer else None,
+        rows_written=writer.rows if writer is not None else 0,
         messages={n: list(u.messages) for n, u in units.items()},
     )
+
+
+def _watchers(
+    system: System,
+    record_every: int,
+    output: Output | None,
+    progress: Callable[[int, int], None] | None,
+    observers: Sequence[Observer],
+    step_timeout: float | None,
+    step_timeout_exit: bool | None,
+) -> tuple[Recorder, TimeseriesWriter | None, list[Observer]]:
+    """The recorder, the file writer and every observer of a run, in calling order."""
+    if not isinstance(record_every, int) or isinstance(record_every, bool) or record_every < 1:
+        raise UavCosimError(f"record_every must be a positive integer, got {record_every!r}")
+    recorder = Recorder(every=record_every)
+    writer = TimeseriesWriter(output) if output is not None else None
+    watchers: list[Observer] = [recorder, *([writer] if writer else [])]
+    watchers += [FiniteGuard(), system.outcome.monitor()]
+    if progress is not None:
+        watchers.append(Progress(progress))
+    watchers.extend(observers)
+    if step_timeout is not None:
+        flush = writer.close if writer is not None else None
+        watchers.append(Watchdog(step_timeout, flush=flush, hard_exit=step_timeout_exit))
+    return recorder, writer, watchers
 
 
 def _run(
@@ -164,7 +239,15 @@ def _run(
         outcome = Outcome("error", e.time, str(e))
     except StepTimeout as e:  # the alarm came outside a unit call
         outcome = Outcome("error", t0 + k * h, f"{e} (t={t0 + k * h:.6g} s)")
+    except RecordingError as e:  # the file, not the flight, failed: the data is kept
+        outcome = Outcome("error", t0 + k * h, str(e))
     wall = _time.perf_counter() - wall0
     for w in watchers:
-        w.finish(outcome, k, row)
+        try:
+            w.finish(outcome, k, row)
+        except RecordingError as e:  # the last rows could not be written
+            if outcome.status != "error":
+                flown = outcome.status + (f": {outcome.reason}" if outcome.reason else "")
+                outcome.status, outcome.time = "error", t0 + k * h
+                outcome.reason = f"{e} (the flight itself ended {flown})"
     return outcome, k, wall

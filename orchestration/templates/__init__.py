@@ -1,0 +1,1 @@
+"""The files ``uavcosim new`` writes: working starting points, checked like the package."""
