@@ -4,7 +4,9 @@ The command line, the uavcosim version, the git commit of the checkout the packa
 from (with a ``dirty`` flag), the UTC start and end, the system file, SSP or scenario file
 with its SHA-256, and every instance's effective parameter values: the FMU's declared
 start values (``modelDescription.xml``; the pure component's defaults in-process) with the
-run's own values on top, so the controller's parameters are there even when none was set.
+run's own values on top, so the controller's parameters are there even when none was set;
+for a controller FMU built from a controller file (``--controller FILE.py``), that file with
+its SHA-256.
 """
 
 from __future__ import annotations
@@ -118,9 +120,11 @@ def provenance(
     started: str | None,
     ended: str,
     source: Path | str | None = None,
+    controller_file: Path | str | None = None,
 ) -> dict[str, Any]:
-    """The ``provenance`` block of ``summary.json`` (module doc)."""
-    return {
+    """The ``provenance`` block of ``summary.json`` (module doc); ``controller_file``: the
+    controller file (``.py``) the controller FMU was built from, if any."""
+    out = {
         "command": command,
         "uavcosim_version": version(),
         "git": git_commit(),
@@ -129,3 +133,6 @@ def provenance(
         "source": source_file(source),
         "parameters": effective_parameters(system),
     }
+    if controller_file is not None:
+        out["controller_file"] = source_file(controller_file)
+    return out

@@ -177,10 +177,12 @@ def write_summary(
     command: list[str] | None = None,
     started: str | None = None,
     source: Path | str | None = None,
+    controller_file: Path | str | None = None,
 ) -> dict[str, Any]:
     """Compute the metrics and the tracking verdict (``rules``, :mod:`.uav.verdict`), draw
     the figures and write ``summary.json``; return it. ``command`` (default ``sys.argv``),
-    ``started`` (UTC) and ``source`` (system, SSP or scenario file) go to its provenance.
+    ``started`` (UTC), ``source`` (system, SSP or scenario file) and ``controller_file``
+    (a controller file the controller FMU was built from) go to its provenance.
 
     The metrics and figures use ``result.data`` (every row the master kept), whatever the
     time-series file records; ``rows`` counts the rows of that file (of ``result.data``
@@ -213,7 +215,12 @@ def write_summary(
     }
     summary["versions"] = versions()
     summary["provenance"] = provenance(
-        system, list(sys.argv) if command is None else command, started, utc_now(), source
+        system,
+        list(sys.argv) if command is None else command,
+        started,
+        utc_now(),
+        source,
+        controller_file,
     )
     summary["fmu_messages"] = {n: m[-20:] for n, m in result.messages.items() if m}
     if extra:

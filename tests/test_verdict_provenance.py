@@ -175,3 +175,24 @@ def test_summary_provenance_is_present_and_true(fmu_dir, tmp_path):
     declared = {v.name for v in md.modelVariables if v.causality == "parameter"}
     assert set(ctrl) == declared
     assert s["tracking"]["status"] in ("met", "missed") and "rules" in s["tracking"]
+
+
+def test_a_controller_file_is_named_in_the_provenance(fmu_dir, tmp_path):
+    """``--controller FILE.py``: the summary names the file and its SHA-256 (the FMU's own
+    hash is in ``fmu_sha256``); a project controller has no such entry."""
+    from orchestration.cli import main
+
+    assert main(["new", "controller", "my_pd", "--dir", str(tmp_path / "ctrl")]) == 0
+    src = tmp_path / "ctrl" / "my_pd.py"
+    runs = {}
+    for label, controller in (("file", str(src)), ("project", "pid")):
+        out = tmp_path / label
+        argv = ["run", "--fmu-dir", str(fmu_dir), "--scenario", "nominal", "--step", "0.01",
+                "--stop-time", "0.3", "--no-plots", "--controller", controller,
+                "--out", str(out)]  # fmt: skip
+        assert main(argv) == 0
+        runs[label] = json.loads((out / "summary.json").read_text())["provenance"]
+    cf = runs["file"]["controller_file"]
+    assert cf["path"] == str(src.resolve())
+    assert cf["sha256"] == hashlib.sha256(src.read_bytes()).hexdigest()
+    assert "controller_file" not in runs["project"]

@@ -212,6 +212,14 @@ def _source(req: RunRequest) -> Path | None:
     return None
 
 
+def _controller_file(req: RunRequest) -> Path | None:
+    """The controller file (``--controller FILE.py``) the controller FMU is built from."""
+    c = req.controller
+    if c and c.lower().endswith(".py") and Path(c).is_file():
+        return Path(c)
+    return None
+
+
 def run(
     req: RunRequest,
     start: Callable[[System, Path], StepProgress | None] | None = None,
@@ -264,6 +272,7 @@ def run(
                 command=req.command,
                 started=started,
                 source=_source(req),
+                controller_file=_controller_file(req),
             )
         finally:  # what was computed is kept, even if the summary could not be written
             folder.commit()
