@@ -84,23 +84,6 @@ class {model}(ComponentSlave):
     author = ""
 '''
 
-# what each measured input means (names and units: the contract, components/.../ports.py)
-INPUT_MEANINGS = {
-    "x": "position x (inertial frame)",
-    "y": "position y",
-    "z": "altitude z (up)",
-    "vx": "velocity dx/dt",
-    "vy": "velocity dy/dt",
-    "vz": "velocity dz/dt",
-    "phi": "roll angle",
-    "theta": "pitch angle",
-    "psi": "yaw angle",
-    "p": "roll rate dphi/dt (Euler-angle rate)",
-    "q": "pitch rate dtheta/dt",
-    "r": "yaw rate dpsi/dt",
-}
-
-
 def is_controller_file(value: str | Path) -> bool:
     """True if a ``--controller`` or ``build`` argument names a controller file (``.py``)."""
     return str(value).lower().endswith(SOURCE_SUFFIX)
@@ -149,11 +132,11 @@ def template_text(name: str) -> str:
 def readme_text(name: str) -> str:
     """The ``README.md`` written beside a new controller file: commands and the contract."""
     cls = class_name(name)
-    rows = [f"| `{n}` | in | {CONTRACT_UNITS[n]} | {INPUT_MEANINGS[n]} |" for n in INPUT_MEANINGS]
-    rows += [
-        f"| `{n}` | in | {CONTRACT_UNITS[n]} | {CONTRACT_DESCRIPTIONS[n]} |"
-        for n in CONTROLLER_INPUTS[len(INPUT_MEANINGS) :]
-    ]
+    from components.plant_fmu.quadrotor import QuadrotorModel
+
+    # the measured states mean what the plant outputs under those names
+    meaning = {**QuadrotorModel.DESCRIPTIONS, **CONTRACT_DESCRIPTIONS}
+    rows = [f"| `{n}` | in | {CONTRACT_UNITS[n]} | {meaning[n]} |" for n in CONTROLLER_INPUTS]
     rows += [
         f"| `{n}` | out | {CONTRACT_UNITS[n]} | {CONTRACT_DESCRIPTIONS[n]} |"
         for n in CONTROLLER_OUTPUTS
