@@ -84,6 +84,7 @@ class {model}(ComponentSlave):
     author = ""
 '''
 
+
 def is_controller_file(value: str | Path) -> bool:
     """True if a ``--controller`` or ``build`` argument names a controller file (``.py``)."""
     return str(value).lower().endswith(SOURCE_SUFFIX)
