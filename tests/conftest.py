@@ -97,6 +97,26 @@ def fmu_dir(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture
+def fall_system(fmu_dir, tmp_path) -> Path:
+    """A system file of the plant alone, 2 m up, with no thrust: it falls (0-5 s at 10 ms;
+    free fall crosses z = -0.2 m after about sqrt(2 * 2.2 / 9.81) = 0.67 s)."""
+    sysf = tmp_path / "fall.toml"
+    sysf.write_text(f"""
+name = "fall"
+[experiment]
+step = 0.01
+stop_time = 5.0
+[outcome]
+takeoff_height = -1.0
+[instances.plant]
+fmu = "{fmu_dir / "QuadrotorPlant.fmu"}"
+require_all_inputs = false
+parameters = {{ x0_z = 2.0 }}
+""")
+    return sysf
+
+
 @pytest.fixture(scope="session")
 def mock_fmus(tmp_path_factory) -> dict[str, Path]:
     """Tiny pythonfmu FMUs for master timing tests (Clock source, Pass-through)."""

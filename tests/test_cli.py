@@ -135,21 +135,9 @@ def test_build_one_model(tmp_path, capsys):
     assert "validated: 0 problems" in capsys.readouterr().out
 
 
-def test_run_with_a_system_file_and_crash_outcome(fmu_dir, tmp_path, capsys):
+def test_run_with_a_system_file_and_crash_outcome(fall_system, tmp_path, capsys):
     """A system file with zero thrust: the vehicle falls, the run records a crash."""
-    sysf = tmp_path / "fall.toml"
-    sysf.write_text(f"""
-name = "fall"
-[experiment]
-step = 0.01
-stop_time = 5.0
-[outcome]
-takeoff_height = -1.0
-[instances.plant]
-fmu = "{fmu_dir / "QuadrotorPlant.fmu"}"
-require_all_inputs = false
-parameters = {{ x0_z = 2.0 }}
-""")
+    sysf = fall_system
     out = tmp_path / "run"
     assert main(["run", "--system", str(sysf), "--out", str(out), "--no-plots"]) == 0
     s = json.loads((out / "summary.json").read_text())

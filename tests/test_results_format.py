@@ -193,20 +193,8 @@ def test_output_interval_spaces_the_rows_and_keeps_the_last(fmu_dir, tmp_path):
     pd.testing.assert_frame_equal(pd.read_parquet(old.out_dir / "timeseries.parquet"), df)
 
 
-def test_the_last_row_of_a_crash_is_kept_off_the_output_grid(fmu_dir, tmp_path):
-    sysf = tmp_path / "fall.toml"
-    sysf.write_text(f"""
-name = "fall"
-[experiment]
-step = 0.01
-stop_time = 5.0
-[outcome]
-takeoff_height = -1.0
-[instances.plant]
-fmu = "{fmu_dir / "QuadrotorPlant.fmu"}"
-require_all_inputs = false
-parameters = {{ x0_z = 2.0 }}
-""")
+def test_the_last_row_of_a_crash_is_kept_off_the_output_grid(fall_system, tmp_path):
+    sysf = fall_system
     out = tmp_path / "run"
     argv = ["run", "--system", str(sysf), "--out", str(out), "--no-plots", "-q"]
     assert main([*argv, "--output-interval", "0.2"]) == 0
