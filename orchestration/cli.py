@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from .app.reproduce import STUDIES
+from .engine.inprocess import DEFAULT_ENGINE, ENGINES
 from .engine.watchdog import DEFAULT_STEP_TIMEOUT
 from .errors import UavCosimError
 from .registry import CONTROLLERS, DEFAULT_CONTROLLER, available_models
@@ -168,6 +169,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         step=args.step,
         stop_time=args.stop_time,
         algorithm=args.algorithm,
+        engine=args.engine,
         track=args.track,
         params=args.param or [],
         out=Path(args.out) if args.out else None,
@@ -331,6 +333,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=_note,
         track=args.track,
+        engine=args.engine,
     )
     print(f"report: {md}\nreport: {htm}")
     for line in (out / "report.md").read_text().splitlines():
@@ -395,6 +398,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     overrides = {"n": args.n, "seed": args.seed, "step": args.step, "stop_time": args.stop_time}
     overrides["step_timeout"] = args.step_timeout
+    overrides["engine"] = args.engine
     if args.controllers:
         overrides["controllers"] = [c.strip() for c in args.controllers.split(",") if c.strip()]
     done = run_campaign(
@@ -436,6 +440,10 @@ def build_parser() -> argparse.ArgumentParser:
     track_help = (
         f"{' | '.join(TRACKS)} [{DEFAULT_TRACK}]: the paper reproduction, or real "
         "rotors, motor lag, ground, sensor noise and smooth references"
+    )
+    engine_help = (
+        f"{' | '.join(ENGINES)} [{DEFAULT_ENGINE}]: the FMUs through FMI, or the components "
+        "they ship run in this process without FMI (the project's FMUs only)"
     )
     p = _Parser(
         prog="uavcosim",
@@ -480,6 +488,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--algorithm", choices=ALGORITHMS, help=f"master algorithm [{DEFAULT_ALGORITHM}]"
     )
+    r.add_argument("--engine", choices=ENGINES, default=DEFAULT_ENGINE, help=engine_help)
     r.add_argument("--track", choices=tuple(TRACKS), help=track_help)
     r.add_argument("--out", help="results folder [a new folder under results/]")
     r.add_argument(
@@ -572,6 +581,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"stop time [s] [scenario's, {DEFAULT_STOP_TIME:g}]",
     )
     c.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM)
+    c.add_argument("--engine", choices=ENGINES, default=DEFAULT_ENGINE, help=engine_help)
     c.add_argument("--track", choices=tuple(TRACKS), default=DEFAULT_TRACK, help=track_help)
     c.add_argument("--out", help="report folder [a new folder under results/]")
     c.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help="where FMUs are built")
@@ -639,6 +649,7 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--seed", type=int, help="campaign seed [the spec's]")
     ca.add_argument("--step", type=_positive_float, help="communication step [s] [the spec's]")
     ca.add_argument("--stop-time", type=_positive_float, help="stop time [s] [the spec's]")
+    ca.add_argument("--engine", choices=ENGINES, help=f"{engine_help}; [the spec's]")
     ca.add_argument("--controllers", help="comma-separated names or FMU paths [the spec's]")
     ca.add_argument(
         "--step-timeout",

@@ -591,7 +591,7 @@ def recovery_times(
         ``peak_inf``, ``peak_norm`` [m], ``peak_time`` [s, absolute], ``left_band`` (bool),
         ``recovery_time`` [s or None], ``recovered`` (bool), ``band`` [m], and
         ``window_at_data_end`` (bool: the window was closed by the end of the data, not by
-        a next event or segment start).
+        a next event or segment start). Plain JSON values: a NaN peak is ``None``.
     """
     if not band > 0:
         raise MetricsError(f"recovery band must be positive, got {band!r} m")
@@ -611,20 +611,36 @@ def recovery_times(
     has = first < len(t)
     i0s = first[has]
     i1s = np.maximum(_window_end_indices(t, times[has], stops, tol), i0s + 1)
-    peak_abs = {a: _window_max(np.abs(e[a]), i0s, i1s).tolist() for a in AXES}
+    peak_abs = {a: _finite_or_none(_window_max(np.abs(e[a]), i0s, i1s)) for a in AXES}
     peak_inf = _window_max(einf, i0s, i1s)
-    peak_norm = _window_max(enorm, i0s, i1s).tolist()
+    peak_norm = _finite_or_none(_window_max(enorm, i0s, i1s))
     peak_at = _window_first(einf, i0s, i1s, peak_inf).tolist()  # where e_inf peaks first
     outside = ~(einf <= band)  # NaN counts as outside
     last_out = np.maximum.accumulate(np.where(outside, np.arange(len(t)), -1))
     k_out = last_out[i1s - 1] if len(i1s) else i1s  # the last row outside the band
-    out = []
+    # per window, as columns: where it ends, where e_inf peaks, when the error is back
+    n = len(t)
+    ends = t[np.minimum(i1s, n - 1)].tolist()
+    at_end = (i1s >= n).tolist()
+    finite_peak = np.isfinite(peak_inf)
+    peak_inf_l = _finite_or_none(peak_inf)
+    peak_time = [float(x) if ok else None for x, ok in zip(t[peak_at].tolist(), finite_peak)]
+    left = (k_out >= i0s).tolist()
+    # back in the band from the row after the last one outside it (see _settling)
+    back = (t[np.minimum(k_out + 1, n - 1)] - times[has]).tolist()
+    rec_l = [
+        0.0 if not lft else (None if k == i1 - 1 else b)
+        for lft, k, i1, b in zip(left, k_out.tolist(), i1s.tolist(), back)
+    ]
+    out: list[dict[str, Any]] = []
     j = 0
     for (te, label), inside in zip(ev, has.tolist()):
-        row: dict[str, Any] = {"time": te, "label": label, "band": band}
         if not inside:
-            row.update(
+            out.append(
                 {
+                    "time": te,
+                    "label": label,
+                    "band": band,
                     "window_end": None,
                     "peak_abs": {a: None for a in AXES},
                     "peak_inf": None,
@@ -636,23 +652,30 @@ def recovery_times(
                     "window_at_data_end": True,
                 }
             )
-            out.append(row)
             continue
-        i0, i1, k, p_inf = int(i0s[j]), int(i1s[j]), int(k_out[j]), float(peak_inf[j])
-        row["window_end"] = float(t[i1]) if i1 < len(t) else float(t[-1])
-        row["window_at_data_end"] = bool(i1 >= len(t))
-        row["peak_abs"] = {a: peak_abs[a][j] for a in AXES}
-        row["peak_inf"] = p_inf
-        row["peak_norm"] = peak_norm[j]
-        row["peak_time"] = float(t[peak_at[j]]) if np.isfinite(p_inf) else None
-        # back in the band from the row after the last one outside it (see _settling)
-        rec = 0.0 if k < i0 else (None if k == i1 - 1 else float(t[k + 1] - te))
-        row["left_band"] = k >= i0
-        row["recovery_time"] = rec
-        row["recovered"] = rec is not None
-        out.append(row)
+        out.append(
+            {
+                "time": te,
+                "label": label,
+                "band": band,
+                "window_end": ends[j],
+                "window_at_data_end": at_end[j],
+                "peak_abs": {a: peak_abs[a][j] for a in AXES},
+                "peak_inf": peak_inf_l[j],
+                "peak_norm": peak_norm[j],
+                "peak_time": peak_time[j],
+                "left_band": left[j],
+                "recovery_time": rec_l[j],
+                "recovered": rec_l[j] is not None,
+            }
+        )
         j += 1
     return out
+
+
+def _finite_or_none(values: np.ndarray) -> list[float | None]:
+    """``values`` as a list of floats, ``None`` for NaN and infinities (JSON-safe)."""
+    return [v if v - v == 0.0 else None for v in values.tolist()]
 
 
 # --------------------------------------------------------------------------- effort
@@ -960,9 +983,11 @@ def summarize(
             "band_abs": band_abs,
             "steps": step_metrics(df, ev, band_rel, band_abs),
         },
-        "recovery": {"band": band, "events": rec},
+        "recovery": {"band": band},
         "control_effort": effort,
         "thrust": thrust,
         "diagnostics": diagnostic_extremes(df) or None,
     }
-    return to_jsonable(summary)
+    out = to_jsonable(summary)
+    out["recovery"]["events"] = rec  # plain JSON values already: one row per event
+    return out

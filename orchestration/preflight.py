@@ -11,7 +11,8 @@ in a run:
 - the parameters of one of the project's own FMUs (same model name and parameters as a
   model of :mod:`orchestration.registry`) build its pure component, so that the
   component's own validation runs here rather than at FMU initialization (the QANFTC's
-  ``configuration``, the plant's ``max_substep``, the injector's events and mass, ...);
+  ``configuration``, the plant's ``max_substep``, the injector's events and mass, ...),
+  unless they are a scenario file's injector parameters, checked as the file was loaded;
 - every FMU can run on this host (:func:`orchestration.modeldesc.check_runnable`: a
   binary for this platform, no corrupt member, a PythonFMU's slave module present);
 - the recorder's table (rows x columns of float64) fits in half of this machine's memory.
@@ -66,10 +67,23 @@ def check_system(system: System, record_every: int = 1) -> None:
         for pname, value in inst.parameters.items():
             _check_value(variables.get(pname), value, f"{where}.parameters.{pname}", name, pname)
         component = _project_component(md)
-        if component is not None:
+        if component is not None and not _checked_already(system, name):
             _check_component(component, inst.parameters, where)
         columns += sum(v.causality == "output" for v in md.modelVariables)
     check_memory(system, columns, record_every)
+
+
+def _checked_already(system: System, name: str) -> bool:
+    """Whether instance ``name`` is the injector of a scenario file's events, exactly as
+    :func:`orchestration.scenario.load_scenario` checked them (parsing 200,000 events
+    again would cost a second here)."""
+    sc = system.scenario
+    return (
+        sc is not None
+        and sc.checked
+        and name == "injector"
+        and system.instances[name].parameters == sc.injector_parameters()
+    )
 
 
 def _project_component(md) -> type[Component] | None:

@@ -1,9 +1,13 @@
 """The results folder of one run: the time series (``timeseries.parquet``, or
-``timeseries.csv`` with ``columns.json``; :mod:`.recording`), ``summary.json``, PNG figures."""
+``timeseries.csv`` with ``columns.json``; :mod:`.recording`), ``summary.json``, PNG figures,
+and for a scenario of more than ``LONG_LIST`` events its event list (``events.json``) and
+per-event recovery table (``recovery.parquet``) beside ``summary.json``."""
 
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
+import json
 import platform
 import sys
 from collections.abc import Callable
@@ -18,13 +22,15 @@ from .engine.observers import COLUMNS_FILE
 from .provenance import provenance, utc_now
 from .system import System
 from .uav.verdict import TrackingRules, tracking_verdict
-from .util import json_text, sha256_file, to_jsonable
+from .util import LONG_LIST, json_text, sha256_file, to_jsonable
 
 if TYPE_CHECKING:
     from .engine.master import RunResult
 
 PACKAGES = ("uavcosim", "fmpy", "pythonfmu", "numpy", "pandas", "pyarrow", "matplotlib")
 RESULTS_ROOT = Path("results")  # parent of the run folders made when no --out is given
+EVENTS_FILE = "events.json"  # a long scenario's event list, the injector's ``events`` text
+RECOVERY_FILE = "recovery.parquet"  # a long scenario's per-event recovery rows
 
 
 def new_run_path(root: Path | str, label: str, taken: Callable[[Path], bool] = Path.exists) -> Path:
@@ -65,16 +71,26 @@ def event_list(system: System) -> list[tuple[float, str]]:
         return []
     from components.fault_fmu.injector import parse_events
 
+    if system.scenario is not None:
+        resolved = system.scenario.resolved
+    else:
+        resolved = parse_events(sc.get("events", []), sc.get("seed", 0))
     labels: dict[float, dict[str, None]] = {}  # time -> its distinct labels, in order
-    for e in parse_events(sc.get("events", []), sc.get("seed", 0)):
+    rotors = {f"rotor{i}": f"R{i}" for i in range(1, 5)}
+    for e in resolved:
         tg, a, v = e["target"], e["action"], e["value"]
-        if tg.startswith("rotor"):
-            lab = f"R{tg[-1]} -{100 * v:.0f}%" if a == "loss" else f"R{tg[-1]} bias {v:+g} N"
+        r = rotors.get(tg)
+        if r is not None:
+            lab = f"{r} -{100 * v:.0f}%" if a == "loss" else f"{r} bias {v:+g} N"
         elif tg == "mass":
             lab = f"m = {v:g} kg" if a == "set" else f"m {v:+g} kg"
         else:
             lab = "disturbance"
-        labels.setdefault(e["time"], {})[lab] = None
+        at = labels.get(e["time"])
+        if at is None:
+            labels[e["time"]] = {lab: None}
+        else:
+            at[lab] = None
     return [(t, ", ".join(v)) for t, v in sorted(labels.items())]
 
 
@@ -248,5 +264,90 @@ def write_summary(
             "output_interval_s": o.every * system.step,
             "columns": list(o.columns or ()),
         }
-    (out_dir / "summary.json").write_text(json_text(to_jsonable(summary)) + "\n")
+    text = system.scenario.events_text if system.scenario is not None else None
+    on_disk, sidecars = detach_event_tables(summary, out_dir, text)
+    summary["files"].update(sidecars)
+    if sidecars:
+        on_disk["files"] = summary["files"]
+    (out_dir / "summary.json").write_text(json_text(to_jsonable(on_disk)) + "\n")
     return summary
+
+
+def _at(tree: Any, path: tuple[str, ...]) -> Any:
+    """``tree[path[0]][path[1]]...``, or None where a key is missing."""
+    for key in path:
+        if not isinstance(tree, dict) or key not in tree:
+            return None
+        tree = tree[key]
+    return tree
+
+
+def _with(tree: dict, path: tuple[str, ...], value: Any) -> dict:
+    """A copy of ``tree`` with ``path`` set to ``value`` (only the dicts on the path are
+    copied)."""
+    out = dict(tree)
+    out[path[0]] = value if len(path) == 1 else _with(tree[path[0]], path[1:], value)
+    return out
+
+
+def detach_event_tables(
+    summary: dict[str, Any], out_dir: Path, events_text: str | None = None
+) -> tuple[dict[str, Any], dict[str, str]]:
+    """The summary as ``summary.json`` holds it, and the files written beside it.
+
+    A scenario of more than ``LONG_LIST`` events keeps its per-event data out of
+    ``summary.json`` (``summary`` itself is not changed):
+
+    - ``events.json``: the injector's ``events`` parameter text, verbatim. The scenario's
+      event list (``configuration.meta.scenario.events``) and every instance parameter
+      ``events`` holding that text (in ``configuration`` and ``provenance``) become
+      ``{"file": "events.json", "events": N, "sha256": ...}`` (of the file's text without
+      its final newline). ``events_text`` is that text when known
+      (``Scenario.events_text``), else it is made again;
+    - ``recovery.parquet``: the rows of ``metrics.recovery.events``, one per (merged) event,
+      ``peak_abs`` as a struct column; it and ``metrics.events`` (the same times and labels)
+      become ``{"file": "recovery.parquet", "rows": N}``.
+    """
+    disk, files = summary, {}
+    scenario_path = ("configuration", "meta", "scenario", "events")
+    events = _at(summary, scenario_path)
+    if isinstance(events, list) and len(events) > LONG_LIST:
+        text = json.dumps(events) if events_text is None else events_text
+        (out_dir / EVENTS_FILE).write_text(text + "\n", encoding="utf-8")
+        ref = {
+            "file": EVENTS_FILE,
+            "events": len(events),
+            "sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
+        }
+        disk = _with(disk, scenario_path, ref)
+        for root in (("configuration", "instances"), ("provenance", "parameters")):
+            for name, inst in (_at(summary, root) or {}).items():
+                params = inst.get("parameters", inst) if root[0] == "configuration" else inst
+                if isinstance(params, dict) and params.get("events") == text:
+                    sub = ("parameters", "events") if root[0] == "configuration" else ("events",)
+                    disk = _with(disk, (*root, name, *sub), ref)
+        files["events"] = EVENTS_FILE
+    recovery_path = ("metrics", "recovery", "events")
+    rows = _at(summary, recovery_path)
+    if isinstance(rows, list) and len(rows) > LONG_LIST:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        try:
+            table = pa.Table.from_pylist(rows)
+        except (pa.ArrowException, TypeError, ValueError):  # not one table: stays inline
+            return disk, files
+        pq.write_table(table, out_dir / RECOVERY_FILE, compression="zstd")
+        ref = {"file": RECOVERY_FILE, "rows": len(rows)}
+        disk = _with(disk, recovery_path, ref)
+        marks = _at(summary, ("metrics", "events"))
+        if (
+            isinstance(marks, list)
+            and len(marks) == len(rows)
+            and all(
+                m["time"] == r["time"] and m["label"] == r["label"] for m, r in zip(marks, rows)
+            )
+        ):
+            disk = _with(disk, ("metrics", "events"), ref)
+        files["recovery"] = RECOVERY_FILE
+    return disk, files

@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -53,10 +54,22 @@ class Scenario:
     mass0: float = Airframe.m  # [kg] Table 1
     stop_time: float | None = None
     source: str = "<built-in>"
+    checked: bool = field(default=False, repr=False, compare=False)
+    """Whether :func:`load_scenario` has checked the events as the injector would."""
+
+    @cached_property
+    def events_text(self) -> str:
+        """The event list as the injector's ``events`` parameter (JSON), made once."""
+        return json.dumps(self.events)
+
+    @cached_property
+    def resolved(self) -> list[dict]:
+        """The events with their random entries drawn with the seed (``parse_events``)."""
+        return parse_events(self.events, self.seed)
 
     def injector_parameters(self) -> dict[str, Any]:
         return {
-            "events": json.dumps(self.events),
+            "events": self.events_text,
             "seed": int(self.seed),
             "mass0": float(self.mass0),
         }
@@ -66,7 +79,7 @@ class Scenario:
 
     def event_times(self) -> list[float]:
         """Start times of the resolved events (random times drawn with the seed)."""
-        return sorted({e["time"] for e in parse_events(self.events, self.seed)})
+        return sorted({e["time"] for e in self.resolved})
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -191,7 +204,7 @@ def load_scenario(path: Path) -> Scenario:
         check_events(resolved, float(mass0))
     except ValueError as e:
         raise SystemFileError(f"{src}: events: {e}") from None
-    return Scenario(
+    scenario = Scenario(
         name=str(data.get("name", path.stem)),
         description=str(data.get("description", "")),
         events=events,
@@ -200,7 +213,10 @@ def load_scenario(path: Path) -> Scenario:
         mass0=float(mass0),
         stop_time=float(stop) if stop is not None else None,
         source=src,
+        checked=True,
     )
+    scenario.__dict__["resolved"] = resolved  # the cached_property, drawn once
+    return scenario
 
 
 def _positive_number(v: Any) -> bool:
@@ -299,4 +315,5 @@ def standard_system(
         algorithm=algorithm,
         source="<command line>",
         meta=meta,
+        scenario=scenario,
     )

@@ -38,6 +38,8 @@ from .util import short_repr as _short
 if TYPE_CHECKING:
     from components.common.component import Component
 
+    from .scenario import Scenario
+
 ALGORITHMS = ("gauss-seidel", "jacobi")
 DEFAULT_STEP = 0.001  # [s] communication step h of the paper runs
 DEFAULT_STOP_TIME = 70.0  # [s] end of the paper's Table 3 schedule
@@ -92,6 +94,9 @@ class System:
     outcome: OutcomeRules = field(default_factory=OutcomeRules)
     source: str = "<system>"
     meta: dict[str, Any] = field(default_factory=dict)
+    scenario: Scenario | None = field(default=None, repr=False, compare=False)
+    """The scenario this system flies (:func:`orchestration.scenario.standard_system`), for
+    its drawn events and its ``events`` text; ``meta["scenario"]`` describes it."""
 
     def __post_init__(self):
         self.check_experiment()

@@ -178,7 +178,7 @@ def test_recovery_times_equal_a_direct_scan(seed):
             assert g["peak_inf"] is None and g["recovery_time"] is None
             continue
         peak, peak_time, rec = w
-        assert (g["peak_inf"] == peak) or (math.isnan(g["peak_inf"]) and math.isnan(peak))
+        assert g["peak_inf"] == (None if math.isnan(peak) else peak)  # JSON-safe: NaN is None
         assert g["peak_time"] == (peak_time if not math.isnan(peak) else None)
         assert g["recovery_time"] == rec and g["recovered"] == (rec is not None)
 

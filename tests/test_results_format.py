@@ -297,3 +297,73 @@ def test_an_error_outcome_leaves_a_complete_parquet_file(mock_fmus, tmp_path):
     table = pq.read_table(path)  # the footer is there: readable
     assert table.num_rows == 4 == r.rows_written
     assert np.allclose(table.column("time").to_numpy(), [0.0, 0.1, 0.2, 0.3])
+
+
+def _many_events(n: int, seed: int = 7) -> list[dict]:
+    """``n`` short force disturbances over the 2 s flight of ``fly``."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for t, dur, v in zip(
+        rng.uniform(0, 1.9, n), rng.uniform(0.001, 0.05, n), rng.normal(0, 0.05, n)
+    ):
+        t = round(float(t), 4)
+        out.append(
+            {"time": t, "until": round(t + float(dur), 4), "target": "d_x", "action": "add",
+             "value": round(float(v), 4)}
+        )  # fmt: skip
+    return out
+
+
+def test_a_long_event_list_and_its_recovery_rows_go_beside_the_summary(fmu_dir, tmp_path):
+    import hashlib
+
+    from orchestration.util import LONG_LIST, to_jsonable
+
+    events = _many_events(2 * LONG_LIST)  # some share a time: rows are per time
+    path = tmp_path / "many.json"
+    path.write_text(json.dumps({"name": "many", "events": events}))
+    summary, _, out = fly(fmu_dir, tmp_path / "run", scenario=str(path))
+    disk = json.loads((out / "summary.json").read_text())
+    assert sorted(p.name for p in out.iterdir()) == [
+        "events.json", "recovery.parquet", "summary.json", "timeseries.parquet"
+    ]  # fmt: skip
+    assert disk["files"] == summary["files"]
+    assert summary["files"]["events"] == "events.json"
+    # events.json: the injector's parameter text, verbatim, and the scenario as given
+    text = (out / "events.json").read_text(encoding="utf-8").removesuffix("\n")
+    injector = summary["configuration"]["instances"]["injector"]["parameters"]
+    assert text == injector["events"] and json.loads(text) == events
+    ref = {
+        "file": "events.json",
+        "events": len(events),
+        "sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
+    }
+    rows = summary["metrics"]["recovery"]["events"]
+    assert len(rows) > LONG_LIST
+    table = {"file": "recovery.parquet", "rows": len(rows)}
+    # recovery.parquet: the in-memory rows exactly (None where a peak is NaN)
+    assert pq.read_table(out / "recovery.parquet").to_pylist() == rows
+    # the rest of summary.json is the in-memory summary, the five values pointed to
+    full = json.loads(json.dumps(to_jsonable(summary)))
+    full["configuration"]["meta"]["scenario"]["events"] = ref
+    full["configuration"]["instances"]["injector"]["parameters"]["events"] = ref
+    full["provenance"]["parameters"]["injector"]["events"] = ref
+    full["metrics"]["recovery"]["events"] = table
+    full["metrics"]["events"] = table
+    assert disk == full
+
+
+def test_up_to_long_list_events_stay_inside_the_summary(fmu_dir, tmp_path):
+    from orchestration.util import LONG_LIST
+
+    events = _many_events(LONG_LIST)
+    path = tmp_path / "some.json"
+    path.write_text(json.dumps({"name": "some", "events": events}))
+    summary, _, out = fly(fmu_dir, tmp_path / "run", scenario=str(path))
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.parquet"]
+    disk = json.loads((out / "summary.json").read_text())
+    assert disk["configuration"]["meta"]["scenario"]["events"] == events
+    assert (
+        json.loads(disk["configuration"]["instances"]["injector"]["parameters"]["events"]) == events
+    )
+    assert disk["metrics"]["recovery"]["events"] == summary["metrics"]["recovery"]["events"]

@@ -180,76 +180,19 @@ _NAMES += DISTURBANCES + ("mass",)
 _MASS = len(_KINDS) - 1
 
 
-def _channel(e: dict) -> int:
-    tg = e["target"]
-    if tg in ROTORS:
-        return ROTORS.index(tg) + (0 if e["action"] == "loss" else 4)
-    return 8 + DISTURBANCES.index(tg) if tg != "mass" else _MASS
+def _channel_index() -> dict[tuple[str, str], int]:
+    """The channel of each (target, action)."""
+    out = {}
+    for target, actions in ACTIONS.items():
+        for action in actions:
+            if target in ROTORS:
+                out[target, action] = ROTORS.index(target) + (0 if action == "loss" else 4)
+            else:
+                out[target, action] = 8 + DISTURBANCES.index(target) if target != "mass" else _MASS
+    return out
 
 
-class _Channel:
-    """The active events of one channel, in application order, and its running fold.
-
-    ``ops`` holds each event's operand: ``1 - g`` of a loss (the fold multiplies), the value
-    of a bias or an ``add`` (the fold adds) or of a ``set`` (the fold restarts from it). The
-    channel's value is the fold from the last active ``set`` (at position ``q``; from
-    ``base`` if none) over the events after it; ``tail`` keeps the fold after each of
-    those, so that an event that starts costs one operation and one that ends refolds only
-    the events after it.
-    """
-
-    __slots__ = ("step", "base", "ranks", "ops", "sets", "q", "tail", "dirty")
-
-    def __init__(self, kind: int, base: float):
-        self.step = operator.mul if kind == _LOSS else operator.add
-        self.base = base
-        self.ranks: list[int] = []  # ranks in the channel's time-ordered events, ascending
-        self.ops: list[float] = []
-        self.sets: list[int] = []  # ranks of the active ``set`` events, ascending
-        self.q = -1  # position of the last active ``set`` in ``ranks`` (-1: none)
-        self.tail: list[float] = []
-        self.dirty: int | None = None  # first offset of ``tail`` to refold (None: valid)
-
-    def _mark(self, offset: int) -> None:
-        self.dirty = offset if self.dirty is None else min(self.dirty, offset)
-
-    def remove(self, rank: int, is_set: bool) -> None:
-        pos = bisect.bisect_left(self.ranks, rank)
-        del self.ranks[pos], self.ops[pos]
-        if pos < self.q:  # before the last ``set``: the value does not change
-            self.q -= 1
-            if is_set:
-                del self.sets[bisect.bisect_left(self.sets, rank)]
-        elif pos == self.q:  # the last ``set`` itself: the fold restarts from the one before
-            self.sets.pop()
-            self.q = bisect.bisect_left(self.ranks, self.sets[-1]) if self.sets else -1
-            self._mark(0)
-        else:
-            self._mark(pos - self.q - 1)
-
-    def append(self, rank: int, op: float, is_set: bool) -> None:
-        self.ranks.append(rank)
-        self.ops.append(op)
-        if is_set:
-            self.sets.append(rank)
-            self.q = len(self.ranks) - 1
-            self.tail, self.dirty = [], None
-        elif self.dirty is None:
-            x = self.tail[-1] if self.tail else self._start()
-            self.tail.append(self.step(x, op))
-
-    def _start(self) -> float:
-        return self.ops[self.q] if self.q >= 0 else self.base
-
-    def value(self) -> float:
-        """The fold over the active events, left to right as they apply."""
-        if self.dirty is not None:
-            offset, self.dirty = self.dirty, None
-            del self.tail[offset:]
-            x = self.tail[-1] if self.tail else self._start()
-            folded = itertools.accumulate(self.ops[self.q + 1 + offset :], self.step, initial=x)
-            self.tail.extend(itertools.islice(folded, 1, None))
-        return self.tail[-1] if self.tail else self._start()
+_CHANNEL_OF = _channel_index()
 
 
 def event_table(events: Sequence[dict], mass0: float) -> tuple[list[float], np.ndarray]:
@@ -279,7 +222,7 @@ def event_table(events: Sequence[dict], mass0: float) -> tuple[list[float], np.n
     Notes
     -----
     Each channel is swept over its own events: it keeps the active ones in application
-    order with its running fold (:class:`_Channel`), so that a start costs one operation
+    order with its running fold (:func:`_sweep`), so that a start costs one operation
     and an end refolds only the events after it that follow the channel's last ``set``.
     Every value is therefore the same floating-point fold, bit for bit, as applying all
     the active events in order, at a cost of O(N log N) plus, per ending event, the later
@@ -288,51 +231,102 @@ def event_table(events: Sequence[dict], mass0: float) -> tuple[list[float], np.n
     """
     if not (mass0 > 0 and math.isfinite(mass0)):
         raise ValueError(f"mass0 must be a finite positive mass, got {mass0!r} kg")
-    ordered = sorted(events, key=lambda e: e["time"])  # stable: list order on ties
-    by_channel: list[list[dict]] = [[] for _ in _KINDS]
-    for e in ordered:
-        by_channel[_channel(e)].append(e)
     base = [1.0] * 4 + [0.0] * (4 + len(DISTURBANCES)) + [float(mass0)]
-    swept = [_sweep(c, evs, base[c]) for c, evs in enumerate(by_channel)]
+    times = np.array([e["time"] for e in events], dtype=float)
+    order = np.argsort(times, kind="stable")  # application order: list order on ties
+    chan = np.array([_CHANNEL_OF[e["target"], e["action"]] for e in events], dtype=int)[order]
+    values = np.array([e["value"] for e in events], dtype=float)[order]
+    until = np.array([e["until"] for e in events], dtype=float)[order]
+    is_set = np.array([e["action"] == "set" for e in events], dtype=bool)[order]
+    is_loss = np.array([e["action"] == "loss" for e in events], dtype=bool)[order]
+    ops = np.where(is_loss, 1.0 - values, values)  # a loss multiplies by 1 - g
+    times = times[order]
+    swept = []
+    for c in range(len(_KINDS)):
+        i = np.flatnonzero(chan == c)
+        swept.append(_sweep(c, times[i], until[i], ops[i], is_set[i], base[c]))
     failures = [f for _, _, f in swept if f is not None]
     if failures:
         raise ValueError(min(failures)[2])
-    points = sorted({0.0}.union(*(pts for pts, _, _ in swept)))
-    at = np.asarray(points)
-    state = np.empty((len(points), len(base)))
+    at = np.unique(np.concatenate([[0.0], *(pts for pts, _, _ in swept)]))
+    state = np.empty((len(at), len(base)))
     for c, (pts, vals, _) in enumerate(swept):
-        i = np.searchsorted(np.asarray(pts), at, side="right") - 1  # the channel's last change
+        i = np.searchsorted(pts, at, side="right") - 1  # the channel's last change
         state[:, c] = np.asarray(vals + [base[c]])[i]  # i = -1, before the first: base
-    return points, state
+    return at.tolist(), state
 
 
 def _sweep(
-    c: int, events: list[dict], base: float
-) -> tuple[list[float], list[float], tuple[float, int, str] | None]:
-    """Channel ``c`` over its own ``events`` (in application order): its breakpoints, its
-    value from each, and the first failure ``(time, channel, message)`` if any."""
-    ch = _Channel(_KINDS[c], base)
-    is_set = [e["action"] == "set" for e in events]
-    ops = [1.0 - e["value"] if e["action"] == "loss" else e["value"] for e in events]
-    ending = sorted(
-        (r for r, e in enumerate(events) if e["until"] != math.inf),
-        key=lambda r: events[r]["until"],
-    )
-    ends = [events[r]["until"] for r in ending]
-    times = [e["time"] for e in events]
-    points = sorted({*times, *ends})
+    c: int, times: np.ndarray, until: np.ndarray, operands: np.ndarray, is_set: np.ndarray,
+    base: float,
+) -> tuple[np.ndarray, list[float], tuple[float, int, str] | None]:  # fmt: skip
+    """Channel ``c`` over its own events (in application order: start ``times`` ascending,
+    ends ``until`` [s], ``operands``, ``is_set``): its breakpoints, its value from each, and
+    the first failure ``(time, channel, message)`` if any.
+
+    The channel keeps its active events in application order (``ranks``, with their
+    operands ``ops``: ``1 - g`` of a loss, which the fold multiplies; the value of a bias
+    or an ``add``, which it adds; the value of a ``set``, from which it restarts). Its value
+    is the fold from the last active ``set`` (at position ``q``; from ``base`` if none) over
+    the events after it; ``tail`` keeps the fold after each of those, so that a start costs
+    one operation and an end refolds (in C) only the events after it (from offset
+    ``dirty`` of ``tail``). Written as one loop with local state, since it runs once per
+    breakpoint of every channel (400,000 times for 200,000 events).
+    """
+    step = operator.mul if _KINDS[c] == _LOSS else operator.add
+    finite = np.flatnonzero(np.isfinite(until))
+    ending_at = finite[np.argsort(until[finite], kind="stable")]  # ties: application order
+    points = np.unique(np.concatenate([times, until[ending_at]]))
+    n_ended = np.searchsorted(until[ending_at], points, side="right").tolist()
+    n_started = np.searchsorted(times, points, side="right").tolist()
+    ending, set_of, op_of = ending_at.tolist(), is_set.tolist(), operands.tolist()
+    ranks: list[int] = []  # active events' ranks in ``events``, ascending
+    ops: list[float] = []
+    sets: list[int] = []  # ranks of the active ``set`` events, ascending
+    q = -1  # position of the last active ``set`` in ``ranks`` (-1: none)
+    tail: list[float] = []
+    dirty: int | None = None  # first offset of ``tail`` to refold (None: valid)
     values: list[float] = []
     started = ended = 0
-    n_start, n_end = len(times), len(ends)
-    for tb in points:
-        while ended < n_end and ends[ended] <= tb:
-            r = ending[ended]
-            ch.remove(r, is_set[r])
-            ended += 1
-        while started < n_start and times[started] <= tb:
-            ch.append(started, ops[started], is_set[started])
-            started += 1
-        v = ch.value()
+    bisect_left = bisect.bisect_left
+    for tb, end_hi, start_hi in zip(points.tolist(), n_ended, n_started):
+        for r in ending[ended:end_hi]:
+            pos = bisect_left(ranks, r)
+            del ranks[pos], ops[pos]
+            if pos < q:  # before the last ``set``: the value does not change
+                q -= 1
+                if set_of[r]:
+                    del sets[bisect_left(sets, r)]
+            elif pos == q:  # the last ``set`` itself: the fold restarts from the one before
+                sets.pop()
+                q = bisect_left(ranks, sets[-1]) if sets else -1
+                dirty = 0
+            else:
+                off = pos - q - 1
+                if dirty is None or off < dirty:
+                    dirty = off
+        ended = end_hi
+        for r in range(started, start_hi):
+            op = op_of[r]
+            ranks.append(r)
+            ops.append(op)
+            if set_of[r]:
+                sets.append(r)
+                q = len(ranks) - 1
+                tail, dirty = [], None
+            elif dirty is None:
+                tail.append(step(tail[-1] if tail else (ops[q] if q >= 0 else base), op))
+        started = start_hi
+        if dirty is not None:
+            del tail[dirty:]
+            x = tail[-1] if tail else (ops[q] if q >= 0 else base)
+            tail.extend(
+                itertools.islice(
+                    itertools.accumulate(ops[q + 1 + dirty :], step, initial=x), 1, None
+                )
+            )
+            dirty = None
+        v = tail[-1] if tail else (ops[q] if q >= 0 else base)
         if not (v - v == 0.0 and (c != _MASS or v > 0)):
             what = f"mass non-positive ({v} kg)" if c == _MASS and v - v == 0.0 else None
             what = what or f"{_NAMES[c]} non-finite"

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from ..engine.inprocess import DEFAULT_ENGINE, archive_component, in_process_engine
 from ..errors import UavCosimError
 from ..system import DEFAULT_ALGORITHM, DEFAULT_STEP
 from ..uav.tracks import DEFAULT_TRACK
@@ -39,6 +40,7 @@ def _run_controller(
     out_dir: str,
     track: str = DEFAULT_TRACK,
     ctrl_vars: list[str] | None = None,
+    engine: str = DEFAULT_ENGINE,
 ) -> dict[str, Any]:
     """One controller's flight (a fan-out job): its summary and a figure frame.
 
@@ -63,10 +65,12 @@ def _run_controller(
         track=track,
         controller_variables=set(ctrl_vars) if ctrl_vars is not None else None,
     )
+    if engine == "in-process":
+        system = in_process_engine(system)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     r = simulate(system, output=plan_recording(system).output(out))
-    summary = write_summary(r, system, out, plots=False)
+    summary = write_summary(r, system, out, plots=False, extra={"engine": engine})
     every = max(1, int(round(0.01 / step)))
     frame = out / "figure_data.pkl"
     r.data.iloc[::every].reset_index(drop=True).to_pickle(frame)
@@ -485,6 +489,7 @@ def compare(
     workers: int | None = None,
     progress: Callable[[str], None] = print,
     track: str = DEFAULT_TRACK,
+    engine: str = DEFAULT_ENGINE,
 ) -> tuple[Path, Path]:
     """Fly every controller on ``scenario`` and write ``report.md`` and ``report.html``.
 
@@ -510,6 +515,9 @@ def compare(
         Receives progress lines.
     track : str
         ``paper`` or ``realistic``.
+    engine : str
+        ``fmi`` or ``in-process`` (:mod:`..engine.inprocess`; every FMU must be the
+        project's, checked before any flight).
 
     Returns
     -------
@@ -530,6 +538,9 @@ def compare(
         progress=progress,
         track=track,
     )
+    if engine == "in-process":  # a foreign controller FMU is refused before any flight
+        for label, path, _ in resolved:
+            archive_component(path, f"compare: controller {label!r} ({path})")
     out.mkdir(parents=True, exist_ok=True)
     jobs = [
         Job(
@@ -545,6 +556,7 @@ def compare(
                 str(out / label),
                 track,
                 _sorted_or_none(controller_variables(path, model)),
+                engine,
             ),
         )
         for label, path, model in resolved

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..engine.inprocess import DEFAULT_ENGINE, in_process_engine
 from ..engine.master import RunResult, simulate
 from ..engine.observers import DEFAULT_FORMAT
 from ..engine.watchdog import DEFAULT_STEP_TIMEOUT, SignalStop
@@ -50,6 +51,9 @@ class RunRequest:
         Communication step and stop time [s].
     algorithm : str, optional
         Master algorithm.
+    engine : str
+        ``fmi`` (the FMUs through fmpy) or ``in-process`` (their components imported from
+        the FMU archives, :mod:`..engine.inprocess`) [fmi].
     track : str, optional
         ``paper`` or ``realistic`` [paper]; only with a scenario and a controller.
     params : sequence of (str, str, object)
@@ -87,6 +91,7 @@ class RunRequest:
     step: float | None = None
     stop_time: float | None = None
     algorithm: str | None = None
+    engine: str = DEFAULT_ENGINE
     track: str | None = None
     params: Sequence[tuple[str, str, Any]] = field(default_factory=list)
     out: Path | None = None
@@ -247,6 +252,8 @@ def run(
     # parameters against the FMUs, runnable binaries, memory, what to record: exit 2
     # before any folder (every step is kept in memory for the metrics)
     check_system(system)
+    if req.engine == "in-process":
+        system = in_process_engine(system)
     recording = plan_recording(
         system, req.record, req.output_interval, req.record_every, req.timeseries_format
     )
@@ -273,6 +280,7 @@ def run(
                 started=started,
                 source=_source(req),
                 controller_file=_controller_file(req),
+                extra={"engine": req.engine},
             )
         finally:  # what was computed is kept, even if the summary could not be written
             folder.commit()

@@ -23,6 +23,7 @@ from typing import Any
 import pandas as pd
 
 from ..build import DEFAULT_FMU_DIR
+from ..engine.inprocess import archive_component
 from ..registry import LOOP_MODELS, MODELS, SENSOR_MODEL
 from ..util import to_jsonable
 from .cases import Case, make_cases, rerun_template, write_cases
@@ -90,6 +91,8 @@ def _shipment(
         files[m] = FmuFile(path.name, _sha(data), data)
     controllers: dict[str, tuple[str, str | None]] = {}
     for label, (path, model) in zip(spec.controllers, resolved):
+        if spec.engine == "in-process":  # a foreign FMU: one line before any flight
+            archive_component(path, f"{spec.source}: controller {label!r} ({path})")
         data = Path(path).read_bytes()
         key = model or f"user-{_sha(data)[:16]}"
         files[key] = FmuFile(Path(path).name, _sha(data), data)
@@ -166,7 +169,9 @@ def _write_meta(out: Path, spec: CampaignSpec, fmus: dict[str, str]) -> None:
     runs = []
     if meta.is_file():
         runs = json.loads(meta.read_text(encoding="utf-8")).get("runs", [])
-    runs.append({"started": _dt.datetime.now().isoformat(timespec="seconds")})
+    runs.append(
+        {"started": _dt.datetime.now().isoformat(timespec="seconds"), "engine": spec.engine}
+    )
     data = {
         "spec": spec.to_dict(),
         "cases": spec.cases_key(),
@@ -214,6 +219,7 @@ def _tasks(
                     stop_time=spec.stop_time,
                     timeseries_every=every,
                     step_timeout=spec.step_timeout,
+                    engine=spec.engine,
                 )
             )
     return tasks

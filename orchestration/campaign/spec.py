@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..engine.inprocess import DEFAULT_ENGINE, ENGINES
 from ..engine.watchdog import DEFAULT_STEP_TIMEOUT
 from ..registry import CONTROLLERS
 from ..scenario import BUILTIN_SCENARIOS, Scenario, get_scenario
@@ -94,6 +95,7 @@ TOP_KEYS = (
     "seed",
     "timeseries_interval",
     "step_timeout",
+    "engine",
     "dimensions",
 )
 
@@ -160,6 +162,7 @@ class CampaignSpec:
     seed: int = DEFAULT_SEED
     timeseries_interval: float = DEFAULT_TIMESERIES_INTERVAL  # [s]
     step_timeout: float = DEFAULT_STEP_TIMEOUT  # [s] wall time a step may take on a worker
+    engine: str = DEFAULT_ENGINE  # fmi | in-process (orchestration/engine/inprocess.py)
 
     def to_dict(self) -> dict[str, Any]:
         """The spec as plain data (the base scenario's content included)."""
@@ -182,14 +185,15 @@ class CampaignSpec:
             "seed": self.seed,
             "timeseries_interval": self.timeseries_interval,
             "step_timeout": self.step_timeout,
+            "engine": self.engine,
             "dimensions": {k: d.to_dict() for k, d in self.dimensions.items()},
         }
 
     def cases_key(self) -> dict[str, Any]:
-        """What defines the cases: everything but the controllers, the text, the file and
-        the step timeout."""
+        """What defines the cases: everything but the controllers, the text, the file, the
+        step timeout and the engine (both engines fly a case bit for bit alike)."""
         d = self.to_dict()
-        for k in ("controllers", "description", "source", "step_timeout"):
+        for k in ("controllers", "description", "source", "step_timeout", "engine"):
             d.pop(k)
         return d
 
@@ -279,6 +283,7 @@ def parse_spec(
         seed=P.count(data, "seed", DEFAULT_SEED),
         timeseries_interval=interval,
         step_timeout=P.positive(data, "step_timeout", DEFAULT_STEP_TIMEOUT),
+        engine=P.choice(data, "engine", ENGINES, DEFAULT_ENGINE),
     )
 
 

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from ..engine.inprocess import DEFAULT_ENGINE
 from ..engine.watchdog import DEFAULT_STEP_TIMEOUT
 from ..errors import UavCosimError
 from .defaults import RELEASE_WAIT
@@ -69,6 +70,8 @@ class CaseTask:
     step_timeout : float
         Wall time [s] a step may take: the flight then ends with an ``error`` outcome; a
         call stuck in native code ends the worker process (the Nanny restarts it).
+    engine : str
+        ``fmi`` or ``in-process`` (:mod:`..engine.inprocess`).
     """
 
     key: str
@@ -84,6 +87,7 @@ class CaseTask:
     stop_time: float
     timeseries_every: int = 0
     step_timeout: float = DEFAULT_STEP_TIMEOUT
+    engine: str = DEFAULT_ENGINE
 
 
 def _quiet(log_dir: str) -> None:
@@ -272,6 +276,7 @@ def run_case(
         ``task.timeseries_every`` rows (with the last row), if asked.
     """
     from ..app.controllers import controller_variables
+    from ..engine.inprocess import in_process_engine
     from ..engine.master import simulate
     from ..scenario import load_scenario, standard_system
 
@@ -293,6 +298,8 @@ def run_case(
         controller_variables=controller_variables(controller_fmu, task.model),
     )
     try:
+        if task.engine == "in-process":
+            system = in_process_engine(system)
         result = simulate(system, step_timeout=task.step_timeout, step_timeout_exit=True)
     except UavCosimError as e:  # the FMUs failed before the first step
         return {"outcome": "error", "error": str(e)}, None
