@@ -1,15 +1,17 @@
 """Peer benchmark: the paper scenario through the master, the CLI, fmpy, libcosim and ecos.
 
 Usage: ``python benchmarks/bench_peers.py [--stop-time 10] [--step 0.001] [--rounds 3]
-[--growth-rounds 2] [--long] [--no-growth] [--profile] [--fmu-dir DIR] [--out FILE]``
+[--variants A,B] [--growth-rounds 2] [--long] [--no-growth] [--profile] [--fmu-dir DIR]
+[--out FILE]``
 
 One ``uavcosim export`` (FMUs, ``system.ssp``, the fmpy container FMU) feeds every
 variant; each variant runs in a fresh subprocess, round-robin over ``--rounds`` rounds:
 
-``in_process``   the same component code without FMI (``orchestration.build.in_process``)
+``in_process``   the components imported from the FMUs, without FMI (``--engine in-process``)
 ``fmi_gs``       the FMI master, Gauss-Seidel, rows kept in memory (no file)
 ``fmi_jacobi``   the FMI master, Jacobi, rows kept in memory (no file)
 ``cli_run``      ``uavcosim run`` with its default recording (parquet, no plots)
+``cli_run_inprocess``  the same with ``--engine in-process``
 ``container``    the fmpy container FMU under ``fmpy.simulate_fmu``
 ``libcosim``     libcosim's fixed-step algorithm on ``system.ssp`` (libcosimpy)
 ``ecos``         ecos on ``system.ssp`` (ecospy's Python API); unavailable when it cannot start
@@ -43,12 +45,16 @@ sys.path.insert(0, str(ROOT))
 from components.plant_fmu.ports import STATES  # noqa: E402
 
 PLANT = [f"plant.{s}" for s in STATES]
-VARIANTS = ("in_process", "fmi_gs", "fmi_jacobi", "cli_run", "container", "libcosim", "ecos")
+VARIANTS = (
+    "in_process", "fmi_gs", "fmi_jacobi", "cli_run", "cli_run_inprocess", "container",
+    "libcosim", "ecos",
+)  # fmt: skip
 LABELS = {
     "in_process": "in-process (no FMI)",
     "fmi_gs": "FMI master, Gauss-Seidel",
     "fmi_jacobi": "FMI master, Jacobi",
     "cli_run": "uavcosim run (default recording)",
+    "cli_run_inprocess": "uavcosim run --engine in-process",
     "container": "fmpy container FMU",
     "libcosim": "libcosim (libcosimpy)",
     "ecos": "ecos (ecospy)",
@@ -60,6 +66,7 @@ LABELS = {
 CHECKS = {
     "in_process": ("fmi_gs", 0.0),
     "cli_run": ("fmi_gs", 0.0),
+    "cli_run_inprocess": ("fmi_gs", 0.0),
     "container": ("fmi_gs", 0.0),
     "libcosim": ("fmi_jacobi", 1e-9),
     "ecos": ("fmi_jacobi", 5.0001e-7),
@@ -69,6 +76,7 @@ WALL_LINE = re.compile(r"wall time: ([\d.]+) s for (\d+) steps \(([\d.]+) us per
 RECORD_SETTINGS = {"plant.*": ["--record", "plant.*"], "default": [], "all": ["--record", "all"]}
 GOALS = {
     "cli_run_us_per_step_max": 100.0,
+    "cli_run_inprocess_us_per_step_max": 40.0,  # 25x real time at 1 ms
     "fmi_layer_us_per_step_max": 40.0,
     "speedup_over_peers_min": 5.0,
 }
@@ -94,12 +102,13 @@ def _final(values: dict[str, float], t: float) -> dict[str, Any]:
 
 
 def work_master(a: argparse.Namespace, in_proc: bool, algorithm: str) -> dict[str, Any]:
-    """The master on the FMUs (or their pure components); loop time from ``RunResult``."""
-    from orchestration.build import in_process
+    """The master on the FMUs (or the components imported from them, the in-process
+    engine); loop time from ``RunResult``."""
+    from orchestration.engine.inprocess import in_process_engine
     from orchestration.engine.master import simulate
 
     system = _system(Path(a.export_dir), algorithm, a.step, a.stop_time)
-    r = simulate(in_process(system) if in_proc else system)
+    r = simulate(in_process_engine(system) if in_proc else system)
     last = r.data.iloc[-1]
     return {"loop_s": r.wall_time, "steps": r.steps, **_final(last, last["time"])}
 
@@ -254,6 +263,14 @@ def us(r: dict[str, Any]) -> float:
     return 1e6 * r["loop_s"] / max(r["steps"], 1)
 
 
+def _variants(text: str) -> tuple[str, ...]:
+    names = tuple(v.strip() for v in text.split(",") if v.strip())
+    unknown = [v for v in names if v not in VARIANTS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"unknown variant(s) {unknown}; one of {VARIANTS}")
+    return names
+
+
 def say(msg: str) -> None:
     print(msg, flush=True)
 
@@ -288,12 +305,15 @@ def summarize(runs: list[dict[str, Any]], step: float) -> dict[str, Any]:
 def peers(a: argparse.Namespace, tmp: Path) -> dict[str, dict[str, Any]]:
     """Every variant, round-robin over ``a.rounds`` rounds."""
     runs: dict[str, list[dict[str, Any]]] = {v: [] for v in VARIANTS}
+    for v in set(VARIANTS) - set(a.variants):
+        runs[v].append({"unavailable": "not selected (--variants)", "process_s": 0.0})
     for k in range(a.rounds):
         for v in VARIANTS:
-            if runs[v] and "unavailable" in runs[v][0] and k > 0:
-                continue  # unavailable in round 1: do not retry
-            if v == "cli_run":
-                r = run_cli(a, a.stop_time, [], tmp, v)
+            if runs[v] and "unavailable" in runs[v][0] and (k > 0 or v not in a.variants):
+                continue  # unavailable in round 1 (or not selected): do not retry
+            if v in ("cli_run", "cli_run_inprocess"):
+                engine = ["--engine", "in-process"] if v == "cli_run_inprocess" else []
+                r = run_cli(a, a.stop_time, engine, tmp, v)
             else:
                 r = run_worker(a, v, a.step, a.stop_time)
             runs[v].append(r)
@@ -367,6 +387,11 @@ def goals(res: dict[str, dict[str, Any]]) -> dict[str, Any]:
     if "cli_run" in med:
         out["cli_run_us_per_step"] = med["cli_run"]
         out["cli_run_met"] = med["cli_run"] <= GOALS["cli_run_us_per_step_max"]
+    if "cli_run_inprocess" in med:
+        out["cli_run_inprocess_us_per_step"] = med["cli_run_inprocess"]
+        out["cli_run_inprocess_met"] = (
+            med["cli_run_inprocess"] <= GOALS["cli_run_inprocess_us_per_step_max"]
+        )
     if "fmi_gs" in med and "in_process" in med:
         layer = med["fmi_gs"] - med["in_process"]
         out["fmi_layer_us_per_step"] = layer
@@ -515,6 +540,12 @@ def main() -> int:
     ap.add_argument("--no-growth", action="store_true", help="skip the growth measurements")
     ap.add_argument("--profile", action="store_true", help="cProfile an FMI master run")
     ap.add_argument("--profile-time", type=float, default=2.0, help="[s] of the profiled run")
+    ap.add_argument(
+        "--variants",
+        type=_variants,
+        default=VARIANTS,
+        help=f"comma-separated variants to time [all: {','.join(VARIANTS)}]",
+    )
     ap.add_argument("--fmu-dir", default=str(ROOT / "build" / "fmus"))
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "bench_peers.json"))
     ap.add_argument("--worker", choices=sorted(WORKERS), help=argparse.SUPPRESS)

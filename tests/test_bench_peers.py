@@ -13,7 +13,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / "benchmarks" / "bench_peers.py"
-VARIANTS = ("in_process", "fmi_gs", "fmi_jacobi", "cli_run", "container", "libcosim", "ecos")
+VARIANTS = (
+    "in_process", "fmi_gs", "fmi_jacobi", "cli_run", "cli_run_inprocess", "container",
+    "libcosim", "ecos",
+)  # fmt: skip
 
 
 def test_bench_peers_writes_json_with_every_variant_and_a_chart(fmu_dir, tmp_path):
@@ -30,9 +33,10 @@ def test_bench_peers_writes_json_with_every_variant_and_a_chart(fmu_dir, tmp_pat
             assert v["rt_factor"] > 0 and v["steps"] == 200, name
         else:
             assert v["unavailable"], name
-    for name in ("in_process", "fmi_gs", "fmi_jacobi", "cli_run", "container"):
+    for name in ("in_process", "fmi_gs", "fmi_jacobi", "cli_run", "cli_run_inprocess"):
         assert result["variants"][name]["available"], result["variants"][name]
-    for name in ("in_process", "cli_run", "container"):  # bitwise vs the master, GS
+    assert result["variants"]["container"]["available"], result["variants"]["container"]
+    for name in ("in_process", "cli_run", "cli_run_inprocess", "container"):  # bitwise, GS
         assert result["checks"][name]["passed"], result["checks"][name]
     for name in ("libcosim", "ecos"):
         c = result["checks"][name]
