@@ -57,3 +57,24 @@ def test_the_governor_saves_the_single_rotor_landing():
     latched = with_it.data["controller.diag.fault_latched"].to_numpy()
     t = with_it.data["time"].to_numpy()
     assert 23.05 < t[np.argmax(latched > 0.5)] < 50.0  # it latched before the landing step
+
+
+@pytest.mark.integration
+def test_a_fault_just_before_a_step_has_the_step_prefiltered():
+    """Campaign case ``c0036``: rotor 4 loses 54 % 0.15 s before the 6 m landing step, too
+    late for the slow low-pass; the step consults the fast one and is prefiltered."""
+    loss = [{"time": 49.8507, "target": "rotor4", "action": "loss", "value": 0.5375}]
+    case = Scenario("rotor4-054-late", events=loss)
+    without = _fly(case, {"fault_trim": 0.0})
+    assert without.outcome.status == "crashed" and 50.0 < without.outcome.time < 51.5
+    with_it = _fly(case)
+    assert with_it.outcome.status == "completed"
+    d = with_it.data
+    t = d["time"].to_numpy()
+    latched = d["controller.diag.fault_latched"].to_numpy()
+    k = int(np.argmax(t > 50.0 - 1e-9))  # the step's tick: it latches in that step
+    assert latched[k - 1] == latched[k] == 0.0 and latched[k + 1] == 1.0
+    assert d["controller.diag.trim_lp"].iloc[k] < 0.5  # too late for the slow low-pass
+    z_f = d["controller.diag.z_ref_f"].to_numpy()
+    assert d["reference.z_ref"].iloc[k] == 0.0 and z_f[k] == 6.0  # from the last set-point
+    assert np.all(np.diff(z_f[k:]) <= 0.0) and np.max(np.abs(np.diff(z_f[k:]))) < 0.05

@@ -116,6 +116,9 @@ FAULT_OMEGA = 1.5
 """[rad/s] prefilter frequency the governor switches on (the measured prefilter value)."""
 FAULT_TAU = 0.5
 """[s] time constant of the low-pass of the roll/pitch trim."""
+FAULT_TAU_STEP = 0.1
+"""[s] time constant of the fast low-pass of the same trim that a set-point step consults:
+above ``fault_trim``, the step is taken through the prefilter (the governor latches)."""
 FAULT_GATE = (0.05, 0.02, 0.05)
 """Quasi-steady gate: |position error| [m], |tilt error| [rad], |p|, |q| [rad/s] below these."""
 PHI_MIN = 0.5
@@ -502,6 +505,8 @@ class QANFTC(ControllerComponent):
         self.omega_f = p.departure("prefilter_omega")
         self.fault_trim = p.departure("fault_trim")
         self.trim_lp = 0.0  # low-passed quasi-steady roll/pitch trim [-]
+        self.trim_fast = 0.0  # the same, low-passed with FAULT_TAU_STEP [-]
+        self.sp_prev: tuple[float, ...] | None = None  # set-points of the last advance
         self.fault_latched = False
         self._hover4 = p.m * p.g / 4.0
         self.u1_floor = max(U1_GUARD, p.departure("u1_floor_frac") * p.m * p.g)
@@ -533,6 +538,8 @@ class QANFTC(ControllerComponent):
         state change.
         """
         if not self.omega_f > 0.0:
+            if self._step_latches(u):  # the step starts from the last set-points
+                return [(v, 0.0) for v in self.sp_prev or ()]
             return [(u[12], 0.0), (u[13], 0.0), (u[14], 0.0), (u[15], 0.0)]
         if not self.started:
             return [(u[0], u[3]), (u[1], u[4]), (u[2], u[5]), (u[8], u[11])]
@@ -673,8 +680,11 @@ class QANFTC(ControllerComponent):
         if self.tilt_rate_max > 0.0:
             self.tilt_prev = raw_tilt
             self.h_prev = h
-        if self.fault_trim > 0.0 and not self.fault_latched:
+        if self._step_latches(u):
+            self._latch(self.sp_prev or ())
+        elif self.fault_trim > 0.0 and not self.fault_latched:
             self._fault_governor(h, u, chans, phi_d, theta_d)
+        self.sp_prev = (u[12], u[13], u[14], u[15])
         for j in range(6):
             if frozen is not None and frozen[j]:
                 continue
@@ -729,8 +739,30 @@ class QANFTC(ControllerComponent):
             return
         trim = max(abs(chans[PHI][1]), abs(chans[THETA][1])) / self._hover4
         self.trim_lp = trim + (self.trim_lp - trim) * math.exp(-h / FAULT_TAU)
+        self.trim_fast = trim + (self.trim_fast - trim) * math.exp(-h / FAULT_TAU_STEP)
         if self.trim_lp > self.fault_trim:
-            self.fault_latched = True
-            if not self.omega_f > 0.0:
-                self.omega_f = FAULT_OMEGA
-                self.pref = [[u[12], 0.0], [u[13], 0.0], [u[14], 0.0], [u[15], 0.0]]
+            self._latch((u[12], u[13], u[14], u[15]))
+
+    def _step_latches(self, u: Sequence[float]) -> bool:
+        """Whether the set-points in ``u`` make a step (a change beyond ``FAULT_GATE``'s
+        position band or tilt bound, in any axis, since the last ``advance``) while the fast
+        trim (``FAULT_TAU_STEP``) is above ``fault_trim``: a fault detected just before a
+        step, too recent for the slow low-pass (departure ``fault_trim``)."""
+        sp = self.sp_prev
+        if sp is None or self.fault_latched or not self.trim_fast > self.fault_trim > 0.0:
+            return False
+        pos, ang, _ = FAULT_GATE
+        return (
+            abs(u[12] - sp[0]) > pos
+            or abs(u[13] - sp[1]) > pos
+            or abs(u[14] - sp[2]) > pos
+            or abs(u[15] - sp[3]) > ang
+        )
+
+    def _latch(self, start: Sequence[float]) -> None:
+        """Latch the fault governor: the prefilter (``FAULT_OMEGA``, unless one is already
+        on) from the set-points ``start`` with zero rate, for the rest of the flight."""
+        self.fault_latched = True
+        if not self.omega_f > 0.0:
+            self.omega_f = FAULT_OMEGA
+            self.pref = [[v, 0.0] for v in start]
