@@ -7,6 +7,7 @@ from __future__ import annotations
 import ast
 import importlib
 import inspect
+import os
 import re
 from pathlib import Path
 
@@ -203,3 +204,34 @@ def test_no_docstring_or_doc_points_outside_the_repository():
             if OUTSIDE.search(line):
                 hits.append(f"{f.relative_to(ROOT)}:{i}: {line.strip()}")
     assert not hits, "\n".join(hits)
+
+
+LINK = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
+
+
+def test_every_relative_link_of_the_docs_is_a_file_of_the_repository():
+    """README and docs links resolve to files git tracks (not only to files on this disk:
+    an ignored generated file would be a broken link in a fresh clone)."""
+    import subprocess
+
+    try:
+        listed = subprocess.run(
+            ["git", "ls-files"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.splitlines()
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout")
+    tracked = {Path(p) for p in listed}
+    tracked |= {d for p in tracked for d in p.parents}  # folders too
+    broken = []
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]:
+        rel_doc = doc.relative_to(ROOT)
+        if rel_doc not in tracked:
+            continue  # an untracked (generated, ignored) page is not published
+        for i, line in enumerate(doc.read_text(encoding="utf-8").splitlines(), 1):
+            for target in LINK.findall(line):
+                if re.match(r"[a-z]+:", target):
+                    continue  # a URL
+                path = Path(os.path.normpath(rel_doc.parent / target))
+                if path not in tracked:
+                    broken.append(f"{rel_doc}:{i}: {target}")
+    assert not broken, "\n".join(broken)
