@@ -132,6 +132,7 @@ def test_anything_but_a_project_fmu_is_refused_in_one_line(fmu_dir, tmp_path, ca
         archive_component(fmu)
     out = tmp_path / "run"
     argv = ["run", "--controller", str(fmu), "--engine", "in-process", "--scenario", "nominal"]
+    argv += ["--fmu-dir", str(fmu_dir)]  # the loop's FMUs are built: stderr holds the refusal
     code = status([*argv, "--stop-time", "1", "--no-plots", "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
