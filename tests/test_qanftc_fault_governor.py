@@ -25,6 +25,17 @@ def _fly(scenario: Scenario, params=None, step=0.01):
 HOVER = [[0.0, 0.0, 0.0, 2.0, 0.0]]
 
 
+def _saved_landing(name: str, rotor: str, t: float, loss: float):
+    """The flight of one rotor loss on the Table 3 references, after checking that without
+    the governor it hits the ground in the 50 s landing, and that with it, it completes."""
+    case = Scenario(name, events=[{"time": t, "target": rotor, "action": "loss", "value": loss}])
+    without = _fly(case, {"fault_trim": 0.0})
+    assert without.outcome.status == "crashed" and 50.0 < without.outcome.time < 51.5
+    with_it = _fly(case)
+    assert with_it.outcome.status == "completed"
+    return with_it
+
+
 @pytest.mark.integration
 def test_a_healthy_hover_never_latches_and_a_rotor_loss_does():
     healthy = _fly(Scenario("hover-test", references=HOVER, stop_time=20.0))
@@ -48,12 +59,7 @@ def test_a_healthy_hover_never_latches_and_a_rotor_loss_does():
 
 @pytest.mark.integration
 def test_the_governor_saves_the_single_rotor_landing():
-    loss = [{"time": 23.05, "target": "rotor1", "action": "loss", "value": 0.637}]
-    case = Scenario("rotor1-064", events=loss)
-    without = _fly(case, {"fault_trim": 0.0})
-    assert without.outcome.status == "crashed" and 50.0 < without.outcome.time < 51.5
-    with_it = _fly(case)
-    assert with_it.outcome.status == "completed"
+    with_it = _saved_landing("rotor1-064", "rotor1", 23.05, 0.637)
     latched = with_it.data["controller.diag.fault_latched"].to_numpy()
     t = with_it.data["time"].to_numpy()
     assert 23.05 < t[np.argmax(latched > 0.5)] < 50.0  # it latched before the landing step
@@ -63,13 +69,7 @@ def test_the_governor_saves_the_single_rotor_landing():
 def test_a_fault_just_before_a_step_has_the_step_prefiltered():
     """Campaign case ``c0036``: rotor 4 loses 54 % 0.15 s before the 6 m landing step, too
     late for the slow low-pass; the step consults the fast one and is prefiltered."""
-    loss = [{"time": 49.8507, "target": "rotor4", "action": "loss", "value": 0.5375}]
-    case = Scenario("rotor4-054-late", events=loss)
-    without = _fly(case, {"fault_trim": 0.0})
-    assert without.outcome.status == "crashed" and 50.0 < without.outcome.time < 51.5
-    with_it = _fly(case)
-    assert with_it.outcome.status == "completed"
-    d = with_it.data
+    d = _saved_landing("rotor4-054-late", "rotor4", 49.8507, 0.5375).data
     t = d["time"].to_numpy()
     latched = d["controller.diag.fault_latched"].to_numpy()
     k = int(np.argmax(t > 50.0 - 1e-9))  # the step's tick: it latches in that step
