@@ -384,10 +384,21 @@ class QANFTC(ControllerComponent):
     # (kappa = 4) each channel settles to a PI on s: s-pole kappa c_j, e-pole c_j, and the
     # RBF term an integral of s with gain ki_j = |h|^2 bhat_j / gamma_j (|h|^2 ~ 5).
     REALISTIC: ClassVar[dict[str, object]] = {
-        # attitude: s-pole 4 * 2 = 8 rad/s, a factor 4 inside the 33 rad/s motor lag; a
-        # 0.1 rad error asks 2 * 8 * 0.1 = 1.6 rad/s^2 < 2.6 (c = 2.5: the x/y loop diverged)
-        "c_phi": 2.0,
-        "c_theta": 2.0,
+        # attitude: s-pole 4 * 1.875 = 7.5 rad/s, a factor 4.4 inside the 33 rad/s motor
+        # lag; a 0.1 rad error asks 1.875 * 7.5 * 0.1 = 1.4 rad/s^2 < 2.6. Chosen over
+        # sensor-noise draws at 10 ms (paper-feasible, seeds 0-19, with the gamma below):
+        # c = 2 crashed 1 of 20 after the payload drop, 1.75 2 of 20 after 60 s; c = 2.5
+        # crashed every draw
+        "c_phi": 1.875,
+        "c_theta": 1.875,
+        # attitude RBF integral ki = |h|^2 bhat / gamma = 5 * 0.17 / 3 = 0.29 1/s, a factor
+        # 26 below the s-pole: the attitude trims (rotor faults, torque disturbances) change
+        # slowly, and the position integral holds what is left. Table 2's 0.35 (2.5 1/s) fed
+        # the sensor noise into the attitude loop: at 10 ms the rotors of the light airframe
+        # swung to 0 after the payload drop and 5 of 10 noise draws crashed (gamma 20: the
+        # rotor-loss trim leaves 0.107 m at 1 ms)
+        "gamma_phi": 3.0,
+        "gamma_theta": 3.0,
         # yaw, last in the allocation's priority: s-pole 4 rad/s, ki = 5 * 0.45 / 0.6 = 3.8
         # <= (4 rad/s)^2 / 4, a critically damped integral
         "c_psi": 1.0,

@@ -38,7 +38,8 @@ from .fanout import Finished, Job, fan_out
 TOUCHDOWN_LIMIT = OutcomeRules().touchdown_speed_max  # [m/s]
 SCENARIOS = ("paper-feasible", "nominal", "rotor-loss", "bias", "gust")
 STEPS = (DEFAULT_STEP, 0.010)  # [s] paper-feasible is flown at both
-ROBUSTNESS_SEEDS = (1, 2, 3)  # other sensor-noise draws for the QANFTC on paper-feasible
+ROBUSTNESS_SEEDS = {DEFAULT_STEP: (1, 2, 3), 0.010: tuple(range(1, 41))}
+"""Other sensor-noise draws (sensor ``seed``) the QANFTC flies on paper-feasible, per step."""
 
 
 @dataclass(frozen=True)
@@ -65,8 +66,8 @@ def flights(quick: bool = False) -> list[Flight]:
         out += [Flight(m, sc, DEFAULT_STEP) for sc in SCENARIOS[1:] for m in models]
         out += [
             Flight(models[0], "paper-feasible", h, sensor_seed=k)
-            for k in ROBUSTNESS_SEEDS
             for h in STEPS
+            for k in ROBUSTNESS_SEEDS[h]
         ]
     return out
 
@@ -203,6 +204,14 @@ def fly(flight: Flight, fmu_dir: str, out_dir: str) -> dict[str, Any]:
     return result
 
 
+_TABLE_HEAD = (
+    "| controller | scenario | step | outcome | applied thrust [N] | "
+    "time clipped by the allocation / by the plant [s] | "
+    "EoS mean x / y / z [m] / psi [rad] | recovery after event [s] | touchdown [m/s] | "
+    "thrust ok | EoS ok | recovery ok | touchdown ok | all met |"
+)
+
+
 def _cell(v: Any, nd: int = 3) -> str:
     if v is None:
         return "-"
@@ -232,6 +241,39 @@ def _row(r: dict[str, Any]) -> str:
         f"{rec} | {td} | {_cell(c['thrust_in_limits'])} | {_cell(c['eos_mean'])} | "
         f"{_cell(c['recovery'])} | {_cell(c['touchdown'])} | {_cell(r['all_met'])} |"
     )
+
+
+def robustness_table(draws: list[dict[str, Any]]) -> list[str]:
+    """Per step, how many sensor-noise draws complete and meet every requirement, then one
+    row per draw (markdown)."""
+    lines = [
+        "The same flight with other sensor seeds (the noise and bias draws of "
+        "`components/sensor_fmu/sensor.py`); the track's own seed is in the table above.",
+        "",
+        "| controller | step | draws | completed | all requirements met | crashed (seed at time) "
+        "| missed (seed: requirements) |",
+        "|" + "---|" * 7,
+    ]
+    keys = dict.fromkeys((r["controller"], r["step"]) for r in draws)
+    for ctrl, step in keys:
+        rs = [r for r in draws if (r["controller"], r["step"]) == (ctrl, step)]
+        crashed = ", ".join(
+            f"{r['sensor_seed']} at {r['outcome']['time']:.1f} s"
+            for r in rs
+            if not r["checks"]["completed"]
+        )
+        missed = "; ".join(
+            f"{r['sensor_seed']}: " + ", ".join(k for k, ok in r["checks"].items() if not ok)
+            for r in rs
+            if r["checks"]["completed"] and not r["all_met"]
+        )
+        lines.append(
+            f"| {get_model(ctrl).key} | {step * 1000:g} ms | {len(rs)} | "
+            f"{sum(r['checks']['completed'] for r in rs)} | {sum(r['all_met'] for r in rs)} | "
+            f"{crashed or '-'} | {missed or '-'} |"
+        )
+    lines += ["", _TABLE_HEAD, "|" + "---|" * 14]
+    return lines + [_row(r) for r in draws]
 
 
 def feasibility_table() -> list[str]:
@@ -304,13 +346,13 @@ def write_report(results: list[dict[str, Any]], out: Path) -> Path:
         "(psi); back in the 0.1 m band within 5 s after each event (against the shaped "
         "reference); touchdowns <= 1 m/s. A missed figure is shown as measured.",
         "",
-        "| controller | scenario | step | outcome | applied thrust [N] | "
-        "time clipped by the allocation / by the plant [s] | "
-        "EoS mean x / y / z [m] / psi [rad] | recovery after event [s] | touchdown [m/s] | "
-        "thrust ok | EoS ok | recovery ok | touchdown ok | all met |",
+        _TABLE_HEAD,
         "|" + "---|" * 14,
     ]
-    lines += [_row(r) for r in results]
+    lines += [_row(r) for r in results if r.get("sensor_seed") is None]
+    draws = [r for r in results if r.get("sensor_seed") is not None]
+    if draws:
+        lines += ["", "## Robustness to the sensor-noise draw", ""] + robustness_table(draws)
     lines += ["", "## paper-feasible: what the faulted airframe can hold", ""]
     lines += feasibility_table()
     lines += ["", "## Figures", ""] + [f"![{cap}]({Path(p).name})" for cap, p in figs]
