@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import pytest
 
-from orchestration.app.realistic import RECOVERY_LIMIT, Flight, fly
+from orchestration.app.realistic import RECOVERY_LIMIT, Flight, fly, judge_in_process
 
 pytestmark = pytest.mark.integration
 
@@ -34,14 +34,7 @@ def test_realistic_qanftc_paper_feasible_1ms(fmu_dir, tmp_path):
 
 def _fly_10ms(seed: int, params=None) -> dict:
     """paper-feasible at 10 ms in the realistic track with sensor seed ``seed``, judged."""
-    from orchestration.app.realistic import in_process_system, judge
-    from orchestration.engine.master import simulate
-    from orchestration.results import run_metrics
-
-    system = in_process_system("QANFTC", "paper-feasible", 0.010, params)
-    system.instances["sensor"].parameters["seed"] = seed
-    r = simulate(system)
-    return judge({"outcome": r.outcome.to_dict(), "metrics": run_metrics(r.data, system)})
+    return judge_in_process("QANFTC", "paper-feasible", 0.010, params, sensor_seed=seed)
 
 
 def test_realistic_qanftc_10ms_holds_the_noise_draws_that_crashed_table_2s_attitude_learning():

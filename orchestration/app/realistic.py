@@ -152,12 +152,16 @@ def judge_in_process(
     step: float = DEFAULT_STEP,
     controller_parameters: dict[str, Any] | None = None,
     stop_time: float | None = None,
+    sensor_seed: int | None = None,
 ) -> dict[str, Any]:
-    """Fly :func:`in_process_system` and judge it against the requirements."""
+    """Fly :func:`in_process_system` (with sensor seed ``sensor_seed``, None: the track's)
+    and judge it against the requirements."""
     from ..engine.master import simulate
     from ..results import run_metrics
 
     system = in_process_system(controller, scenario, step, controller_parameters, stop_time)
+    if sensor_seed is not None:
+        system.instances["sensor"].parameters["seed"] = sensor_seed
     r = simulate(system)
     summary = {"outcome": r.outcome.to_dict(), "metrics": run_metrics(r.data, system)}
     return {"wall_time_s": r.wall_time, **judge(summary)}
