@@ -2,7 +2,8 @@
 
 Flies the QANFTC, the PID and the SOSMC on ``paper-feasible`` at 1 ms and 10 ms, and on
 the other built-in scenarios at 1 ms, all in the realistic track (real rotors with motor
-lag, ground, sensor noise and bias, smooth references), in parallel processes, and writes
+lag, ground, sensor noise and bias, smooth references), then the QANFTC on paper-feasible
+with other sensor-noise draws (``ROBUSTNESS_SEEDS``), in parallel processes, and writes
 ``report.md``, ``results.json``, the feasibility table and the paper-style figures.
 
 Requirements (each reported with its measured figure, met or not):
