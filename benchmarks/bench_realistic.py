@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from orchestration.app.fanout import Finished, Job, fan_out  # noqa: E402
-from orchestration.app.realistic import Flight, fly, judge_in_process  # noqa: E402
+from orchestration.app.realistic import Flight, cell, fly, judge_in_process  # noqa: E402
 from orchestration.campaign.stats import wilson_interval  # noqa: E402
 from orchestration.registry import CONTROLLERS, get_model  # noqa: E402
 
@@ -67,13 +67,7 @@ def _through_fmus(flight: Flight, fmu_dir: str) -> dict[str, Any]:
 
 
 def _cell(v: Any, nd: int = 3) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "met" if v else "MISSED"
-    if isinstance(v, float):
-        return f"{v:.{nd}f}"
-    return str(v)
+    return cell(v, nd, verdicts=("met", "MISSED"))
 
 
 def _line(r: dict[str, Any]) -> str:

@@ -217,11 +217,13 @@ _TABLE_HEAD = (
 )
 
 
-def _cell(v: Any, nd: int = 3) -> str:
+def cell(v: Any, nd: int = 3, verdicts: tuple[str, str] = ("yes", "**no**")) -> str:
+    """A figure as text: ``-`` for None, ``verdicts`` (met, missed) for a bool, ``nd``
+    decimals for a float."""
     if v is None:
         return "-"
     if isinstance(v, bool):
-        return "yes" if v else "**no**"
+        return verdicts[0] if v else verdicts[1]
     if isinstance(v, float):
         return "inf" if not math.isfinite(v) else f"{v:.{nd}f}"
     return str(v)
@@ -234,17 +236,17 @@ def _row(r: dict[str, Any]) -> str:
         if o["status"] == "completed"
         else (f"**{o['status']} at {o['time']:.2f} s**: {o['reason']}")
     )
-    rec = " / ".join(f"{k}: {_cell(v, 2)}" for k, v in r["recovery"].items()) or "-"
+    rec = " / ".join(f"{k}: {cell(v, 2)}" for k, v in r["recovery"].items()) or "-"
     td = ", ".join(f"{t['speed']:.2f}" for t in r["touchdowns"]) or "-"
     lo, hi = r["thrust_applied"]
     seed = "" if r.get("sensor_seed") is None else f" (sensor seed {r['sensor_seed']})"
     return (
         f"| {get_model(r['controller']).key} | {r['scenario']}{seed} | {r['step'] * 1000:g} ms | "
-        f"{status} | {_cell(lo, 2)} .. {_cell(hi, 2)} | "
-        f"{_cell(r['time_allocation_clipped'], 2)} / {_cell(r['time_saturated'], 2)} | "
-        f"{_cell(w['x'])} / {_cell(w['y'])} / {_cell(w['z'])} / {_cell(w['psi'])} | "
-        f"{rec} | {td} | {_cell(c['thrust_in_limits'])} | {_cell(c['eos_mean'])} | "
-        f"{_cell(c['recovery'])} | {_cell(c['touchdown'])} | {_cell(r['all_met'])} |"
+        f"{status} | {cell(lo, 2)} .. {cell(hi, 2)} | "
+        f"{cell(r['time_allocation_clipped'], 2)} / {cell(r['time_saturated'], 2)} | "
+        f"{cell(w['x'])} / {cell(w['y'])} / {cell(w['z'])} / {cell(w['psi'])} | "
+        f"{rec} | {td} | {cell(c['thrust_in_limits'])} | {cell(c['eos_mean'])} | "
+        f"{cell(c['recovery'])} | {cell(c['touchdown'])} | {cell(r['all_met'])} |"
     )
 
 
