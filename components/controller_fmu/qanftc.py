@@ -386,9 +386,9 @@ class QANFTC(ControllerComponent):
     REALISTIC: ClassVar[dict[str, object]] = {
         # attitude: s-pole 4 * 1.875 = 7.5 rad/s, a factor 4.4 inside the 33 rad/s motor
         # lag; a 0.1 rad error asks 1.875 * 7.5 * 0.1 = 1.4 rad/s^2 < 2.6. Chosen over
-        # sensor-noise draws at 10 ms (paper-feasible, seeds 0-19, with the gamma below):
-        # c = 2 crashed 1 of 20 after the payload drop, 1.75 2 of 20 after 60 s; c = 2.5
-        # crashed every draw
+        # sensor-noise draws at 10 ms (paper-feasible; the track's seed and seeds 1-19 with
+        # a slow attitude integral): none of 20 crashed; c = 2 lost 1 of 10 after the
+        # payload drop, 1.75 2 of 10 after 60 s; c = 2.5 (gamma 0.35) crashed every draw
         "c_phi": 1.875,
         "c_theta": 1.875,
         # attitude RBF integral ki = |h|^2 bhat / gamma = 5 * 0.17 / 3 = 0.29 1/s, a factor
